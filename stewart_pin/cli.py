@@ -14,7 +14,10 @@ import sys
 
 # name -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "report": ("stewart_pin.report", "cylinder ranges and peak actuator forces of the paper's two cases"),
+    "report": (
+        "stewart_pin.report",
+        "cylinder ranges and peak actuator forces of the paper's two cases",
+    ),
     "urdf": ("stewart_pin.urdf", "write the URDF of the open tree from the parameters"),
     "simulate": ("stewart_pin.simulate_cli", "run the coupled hydraulic simulator under PID"),
     "train": ("rl.train", "train the DDPG-PID agent"),
@@ -26,7 +29,11 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 def _usage() -> str:
     width = max(len(n) for n in COMMANDS)
-    lines = ["usage: stewart-pin COMMAND [options]   (stewart-pin COMMAND --help for its options)", "", "commands:"]
+    lines = [
+        "usage: stewart-pin COMMAND [options]   (stewart-pin COMMAND --help for its options)",
+        "",
+        "commands:",
+    ]
     lines += [f"  {name:<{width}}  {help_}" for name, (_, help_) in COMMANDS.items()]
     return "\n".join(lines)
 

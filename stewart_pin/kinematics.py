@@ -75,10 +75,14 @@ def _as_array(value, name: str, last_dim: int) -> np.ndarray:
     """``value`` as a float array of shape (last_dim,) or (N, last_dim), all finite."""
     arr = np.asarray(value, dtype=float)
     if arr.ndim not in (1, 2) or arr.shape[-1] != last_dim:
-        raise KinematicsError(f"{name} must have shape ({last_dim},) or (N, {last_dim}); got {arr.shape}")
+        raise KinematicsError(
+            f"{name} must have shape ({last_dim},) or (N, {last_dim}); got {arr.shape}"
+        )
     if not np.all(np.isfinite(arr)):
         bad = np.argwhere(~np.isfinite(arr))[0]
-        raise KinematicsError(f"{name} has a non-finite value {arr[tuple(bad)]!r} at index {tuple(bad.tolist())}")
+        raise KinematicsError(
+            f"{name} has a non-finite value {arr[tuple(bad)]!r} at index {tuple(bad.tolist())}"
+        )
     return arr
 
 
@@ -206,7 +210,9 @@ def leg_forces_from_wrench(pose, wrench, geometry: Geometry | None = None) -> np
     jac = leg_jacobian(pose, geometry)
     cond = np.linalg.cond(jac)
     if np.any(cond > 1e10):
-        raise KinematicsError(f"leg Jacobian is singular at this pose (condition number {np.max(cond):.3g} > 1e10)")
+        raise KinematicsError(
+            f"leg Jacobian is singular at this pose (condition number {np.max(cond):.3g} > 1e10)"
+        )
     return np.linalg.solve(np.swapaxes(jac, -1, -2), w[..., None])[..., 0]
 
 
@@ -261,7 +267,11 @@ def forward_kinematics(
             f"below -‖L0‖ = {-g.initial_leg_lengths_m[i]:.6g} m)",
             residual_m=float(-lengths[i]),
         )
-    pose = mid_stroke_pose(g) if initial_pose is None else _as_array(initial_pose, "initial_pose", 6).copy()
+    pose = (
+        mid_stroke_pose(g)
+        if initial_pose is None
+        else _as_array(initial_pose, "initial_pose", 6).copy()
+    )
     residual = np.inf
     best = (np.inf, pose.copy())
     for iteration in range(1, max_iterations + 1):
@@ -306,7 +316,11 @@ class StrokeViolation:
     """Index of the first sample outside the stroke."""
 
     def describe(self) -> str:
-        when = f"t = {self.first_time_s:.3f} s" if self.first_time_s is not None else f"sample {self.first_index}"
+        when = (
+            f"t = {self.first_time_s:.3f} s"
+            if self.first_time_s is not None
+            else f"sample {self.first_index}"
+        )
         return (
             f"cylinder {self.cylinder} leaves the stroke {self.side} by up to "
             f"{self.worst_excess_m * 1e3:.3f} mm, first at {when}"
@@ -374,8 +388,14 @@ def check_stroke(
             continue
         first = int(np.argmax(outside))
         worst_below, worst_above = below[:, i].max(), above[:, i].max()
-        side, worst = ("below 0", worst_below) if worst_below >= worst_above else ("above stroke", worst_above)
+        side, worst = (
+            ("below 0", worst_below)
+            if worst_below >= worst_above
+            else ("above stroke", worst_above)
+        )
         violations.append(
-            StrokeViolation(i + 1, float(worst), side, None if t is None else float(t[first]), first)
+            StrokeViolation(
+                i + 1, float(worst), side, None if t is None else float(t[first]), first
+            )
         )
     return StrokeReport(g.stroke_m, d.min(axis=0), d.max(axis=0), tuple(violations))

@@ -91,14 +91,18 @@ class Geometry:
     def base_hinge_angles_rad(self) -> np.ndarray:
         """Polar angles of the six base hinges A_i (cylinders 1..6), rad."""
         a = math.radians(self.base_hinge_spacing_deg) / 2
-        c = np.array([np.pi / 2, np.pi / 2, 7 * np.pi / 6, 7 * np.pi / 6, 11 * np.pi / 6, 11 * np.pi / 6])
+        c = np.array(
+            [np.pi / 2, np.pi / 2, 7 * np.pi / 6, 7 * np.pi / 6, 11 * np.pi / 6, 11 * np.pi / 6]
+        )
         return c + a * np.array([-1, 1, -1, 1, -1, 1])
 
     @property
     def platform_hinge_angles_rad(self) -> np.ndarray:
         """Polar angles of the six platform hinges B_i (cylinders 1..6), rad."""
         b = math.radians(self.platform_hinge_spacing_deg) / 2
-        c = np.array([np.pi / 6, 5 * np.pi / 6, 5 * np.pi / 6, 3 * np.pi / 2, 3 * np.pi / 2, np.pi / 6])
+        c = np.array(
+            [np.pi / 6, 5 * np.pi / 6, 5 * np.pi / 6, 3 * np.pi / 2, 3 * np.pi / 2, np.pi / 6]
+        )
         return c + b * np.array([1, -1, 1, -1, 1, -1])
 
     @property
@@ -172,7 +176,13 @@ class Inertia:
                 _require(name, f"{fname}[{k}]", v, v >= 0, ">= 0")
         ixx, iyy, izz = self.platform_inertia_kgm2
         for k, (a, b, c) in enumerate(((ixx, iyy, izz), (iyy, izz, ixx), (izz, ixx, iyy))):
-            _require(name, f"platform_inertia_kgm2[{k}]", a, a <= b + c, "<= the sum of the other two (triangle inequality)")
+            _require(
+                name,
+                f"platform_inertia_kgm2[{k}]",
+                a,
+                a <= b + c,
+                "<= the sum of the other two (triangle inequality)",
+            )
         for fname in ("platform_com_m",):
             for k, v in enumerate(getattr(self, fname)):
                 _require(name, f"{fname}[{k}]", v, True, "finite")
@@ -199,10 +209,11 @@ def from_dict(cls: type, data: dict):
     names = {f.name: f for f in dataclasses.fields(cls)}
     unknown = set(data) - set(names)
     if unknown:
-        raise ParameterError(f"{cls.__name__} has no field(s) {sorted(unknown)}; fields are {sorted(names)}")
+        raise ParameterError(
+            f"{cls.__name__} has no field(s) {sorted(unknown)}; fields are {sorted(names)}"
+        )
     kwargs = {}
     for key, value in data.items():
         default = names[key].default
         kwargs[key] = tuple(value) if isinstance(default, tuple) else value
     return cls(**kwargs)
-
