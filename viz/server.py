@@ -1,0 +1,231 @@
+"""The meshcat server (websocket bridge + static files) in a subprocess, on loopback.
+
+meshcat's own launcher scans upwards from port 7000 and cannot be told a port; this one
+binds exactly the port asked for (or a free one), reports a port in use as
+:class:`PortInUseError` instead of a traceback, and replays the scene to a browser that
+connects late with the animation *after* the objects it animates (meshcat's bridge sends
+the root's animation first, which binds colour tracks to placeholder nodes).
+
+Run as ``python -m viz.server --host 127.0.0.1 --port 0``: prints ``zmq_url=...`` and
+``web_url=...`` lines, or ``error=port-in-use`` and exits with code 3.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+__all__ = ["ViewerError", "PortInUseError", "MeshcatServer", "port_is_free", "DEFAULT_PORT"]
+
+DEFAULT_PORT = 7000  # meshcat's default web port
+_PORT_IN_USE_EXIT = 3
+
+
+class ViewerError(RuntimeError):
+    """The viewer cannot do what was asked (bad file, bad option, server failure)."""
+
+
+class PortInUseError(ViewerError):
+    """The requested web port is taken by another program."""
+
+
+def port_is_free(port: int, host: str = "127.0.0.1") -> bool:
+    """Whether a TCP server could bind ``host:port`` now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def _free_port(host: str) -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+class MeshcatServer:
+    """A meshcat server subprocess bound to ``host:port``.
+
+    Parameters
+    ----------
+    port
+        Web port; ``None`` takes the first free port from :data:`DEFAULT_PORT` upwards,
+        ``0`` any free port.  A port that is taken raises :class:`PortInUseError`.
+    host
+        Interface to bind (loopback by default: the viewer is not meant to be public).
+    timeout_s
+        Limit for the server to come up (s).
+    """
+
+    def __init__(self, port: int | None = None, host: str = "127.0.0.1", timeout_s: float = 30.0):
+        if port is not None and not 0 <= int(port) <= 65535:
+            raise ViewerError(f"port must be in [0, 65535]; got {port}")
+        self.host, self.timeout_s = host, timeout_s
+        self.requested_port = port
+        self.zmq_url: str | None = None
+        self.web_url: str | None = None
+        self._proc: subprocess.Popen | None = None
+
+    def __enter__(self) -> MeshcatServer:
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def port(self) -> int:
+        """The web port actually bound."""
+        return int(self.web_url.rsplit(":", 1)[1].split("/")[0])
+
+    def _choose_port(self) -> int:
+        port = self.requested_port
+        if port is None:
+            for candidate in range(DEFAULT_PORT, DEFAULT_PORT + 100):
+                if port_is_free(candidate, self.host):
+                    return candidate
+            raise PortInUseError(
+                f"ports {DEFAULT_PORT}..{DEFAULT_PORT + 99} on {self.host} are all in use; "
+                "pass --port"
+            )
+        if port != 0 and not port_is_free(port, self.host):
+            raise PortInUseError(
+                f"port {port} on {self.host} is in use by another program; "
+                "choose another with --port (or leave --port out for a free one)"
+            )
+        return port
+
+    def start(self) -> None:
+        """Start the server and wait until it reports its URLs."""
+        port = self._choose_port()
+        self._stderr = tempfile.TemporaryFile()
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        self._proc = subprocess.Popen(
+            [sys.executable, "-m", "viz.server", "--host", self.host, "--port", str(port)],
+            stdout=subprocess.PIPE,
+            stderr=self._stderr,
+            stdin=subprocess.DEVNULL,
+            env=env,
+            start_new_session=True,
+        )
+        lines: list[str] = []
+        reader = threading.Thread(target=self._read_lines, args=(lines,), daemon=True)
+        reader.start()
+        reader.join(self.timeout_s)
+        info = dict(line.split("=", 1) for line in lines if "=" in line)
+        if info.get("error") == "port-in-use":
+            self.close()
+            raise PortInUseError(
+                f"port {port} on {self.host} is in use by another program; "
+                "choose another with --port (or leave --port out for a free one)"
+            )
+        if "web_url" not in info:
+            tail = self._stderr_tail()
+            self.close()
+            raise ViewerError(f"the meshcat server did not start in {self.timeout_s} s:\n{tail}")
+        self.zmq_url, self.web_url = info["zmq_url"], info["web_url"]
+
+    def _read_lines(self, lines: list[str]) -> None:
+        for raw in self._proc.stdout:
+            line = raw.decode("utf-8", "replace").strip()
+            lines.append(line)
+            if line.startswith("web_url=") or line.startswith("error="):
+                return
+
+    def _stderr_tail(self, n_chars: int = 2000) -> str:
+        self._stderr.seek(0)
+        return self._stderr.read().decode("utf-8", "replace")[-n_chars:]
+
+    def visualizer(self):
+        """A ``meshcat.Visualizer`` connected to this server."""
+        import meshcat
+
+        return meshcat.Visualizer(zmq_url=self.zmq_url)
+
+    def close(self) -> None:
+        """Stop the server process."""
+        if self._proc is not None:
+            if self._proc.poll() is None:
+                self._proc.terminate()
+                try:
+                    self._proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    self._proc.kill()
+                    self._proc.wait()
+            if self._proc.stdout is not None:
+                self._proc.stdout.close()
+            self._proc = None
+
+    def alive(self) -> bool:
+        """Whether the server process is running."""
+        return self._proc is not None and self._proc.poll() is None
+
+
+def _serve(host: str, port: int) -> int:
+    import zmq
+    from meshcat.servers.tree import walk
+    from meshcat.servers.zmqserver import ZMQWebSocketBridge
+
+    class OrderedBridge(ZMQWebSocketBridge):
+        def send_scene(self, websocket):
+            # Objects, properties and transforms first, animations last (see module doc).
+            nodes = list(walk(self.tree))
+            for node in nodes:
+                if node.object is not None:
+                    websocket.write_message(node.object, binary=True)
+                for p in node.properties:
+                    websocket.write_message(p, binary=True)
+                if node.transform is not None:
+                    websocket.write_message(node.transform, binary=True)
+            for node in nodes:
+                if node.animation is not None:
+                    websocket.write_message(node.animation, binary=True)
+
+    chosen = port
+    for _attempt in range(20):
+        if port == 0:
+            chosen = _free_port(host)
+        try:
+            bridge = OrderedBridge(zmq_url=f"tcp://{host}:*", host=host, port=chosen)
+            break
+        except OSError as exc:
+            if exc.errno != errno.EADDRINUSE:
+                raise
+            if port != 0:
+                print("error=port-in-use", flush=True)
+                return _PORT_IN_USE_EXIT
+            time.sleep(0.01)
+    else:
+        print("error=port-in-use", flush=True)
+        return _PORT_IN_USE_EXIT
+    # meshcat stores the URL it was given; with a wildcard port ask zmq which one it bound.
+    bridge.zmq_url = bridge.zmq_socket.getsockopt(zmq.LAST_ENDPOINT).decode()
+    print(f"zmq_url={bridge.zmq_url}", flush=True)
+    print(f"web_url={bridge.web_url}", flush=True)
+    try:
+        bridge.run()
+    except KeyboardInterrupt:
+        pass
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+
+    parser = argparse.ArgumentParser(description="meshcat server bound to one port")
+    parser.add_argument("--host", default="127.0.0.1")
+    parser.add_argument("--port", type=int, default=0)
+    args = parser.parse_args(argv)
+    return _serve(args.host, args.port)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
