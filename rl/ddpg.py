@@ -1,0 +1,438 @@
+"""Deep deterministic policy gradient (Lillicrap et al. 2016) for any Gymnasium Box env.
+
+Read top to bottom: the configuration (defaults from Table 2 and Figure 5 of Kong et al.
+2025, who trained with MATLAB's toolbox), the two networks, the agent (acting, one
+gradient update, target tracking, state for checkpoints) and the episode loop. The agent
+sees only the Gymnasium API: a Box observation space and a bounded Box action space.
+It acts in [-1, 1]^n and maps to the env's action bounds in one place
+(:meth:`DDPG.to_env_action`).
+
+Choices the paper leaves open, written where they are made:
+
+- networks: the critic takes ``concat(observation, action)``; every hidden layer is
+  ``Linear -> BatchNorm1d -> ReLU``; the actor's last layer is initialised small
+  (uniform +-3e-3, as in Lillicrap et al.) so the first policy sits near the box centre.
+- batch normalisation: a network is in training mode only while its own loss is being
+  minimised; targets, the critic inside the actor loss, and acting use running stats.
+  Soft target updates track both parameters and BN running statistics.
+- gradient threshold: MATLAB's default method "l2norm" rescales each learnable
+  parameter's gradient separately to an L2 norm of at most the threshold; ``clip_method``
+  selects that (``"per_parameter"``) or one global norm (``"global"``).
+- L2 regularisation applies to the weights of linear layers (MATLAB's ``BiasL2Factor``
+  defaults to 0) as the optimiser's weight decay, i.e. a gradient term ``l2 * w``.
+- RMSprop uses MATLAB's defaults: squared-gradient decay 0.999, epsilon 1e-8.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+import torch
+import torch.nn as nn
+
+from rl.noise import OrnsteinUhlenbeckNoise, OUNoiseConfig
+from rl.replay import ReplayBuffer
+
+
+@dataclass(frozen=True)
+class DDPGConfig:
+    """Hyper-parameters of :class:`DDPG`; defaults are the paper's (Table 2, Figure 5)."""
+
+    hidden_sizes: tuple[int, ...] = (512, 512)
+    """Units of the fully connected hidden layers of actor and critic (Figure 5: FC512)."""
+    batch_norm: bool = True
+    """Batch normalisation after every hidden linear layer (Figure 5: BN)."""
+    actor_lr: float = 1e-4
+    """Actor learning rate (Table 2)."""
+    critic_lr: float = 5e-5
+    """Critic learning rate (Table 2)."""
+    optimizer: Literal["rmsprop", "adam"] = "rmsprop"
+    """Optimiser of both networks (Table 2: RMSprop)."""
+    rmsprop_alpha: float = 0.999
+    """RMSprop squared-gradient decay factor (MATLAB default 0.999)."""
+    optimizer_eps: float = 1e-8
+    """Optimiser epsilon (MATLAB default 1e-8)."""
+    actor_grad_clip: float = 10.0
+    """Actor gradient threshold (Table 2: 10); inf disables clipping."""
+    critic_grad_clip: float = 1.0
+    """Critic gradient threshold (Table 2: 1); inf disables clipping."""
+    clip_method: Literal["per_parameter", "global"] = "per_parameter"
+    """'per_parameter': each parameter's gradient L2 norm <= threshold (MATLAB 'l2norm');
+    'global': the norm over all parameters together."""
+    l2: float = 1e-4
+    """L2 regularisation factor on linear-layer weights (Table 2: 1e-4)."""
+    gamma: float = 0.99
+    """Discount factor (Table 2)."""
+    tau: float = 0.05
+    """Soft target update factor, applied after every gradient update (Table 2)."""
+    buffer_size: int = 1_000_000
+    """Replay buffer capacity in transitions (Table 2: 1e6)."""
+    batch_size: int = 256
+    """Minibatch size (Table 2)."""
+    learning_starts: int = 256
+    """Environment steps stored before the first gradient update."""
+    update_every: int = 1
+    """Run the gradient updates every this many environment steps."""
+    updates_per_step: int = 1
+    """Gradient updates each time updates run (the paper: 1 every step)."""
+    noise: OUNoiseConfig = field(default_factory=OUNoiseConfig)
+    """Exploration noise on normalised actions (Table 2: OU, 'variance' 50, decay 1e-4)."""
+    seed: int = 0
+    """Seeds network initialisation, replay sampling and exploration noise."""
+    device: str = "auto"
+    """'auto' (CUDA when available, else CPU), 'cpu' or 'cuda[:n]'."""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "actor_lr": self.actor_lr > 0,
+            "critic_lr": self.critic_lr > 0,
+            "actor_grad_clip": self.actor_grad_clip > 0,
+            "critic_grad_clip": self.critic_grad_clip > 0,
+            "l2": self.l2 >= 0,
+            "gamma": 0 <= self.gamma <= 1,
+            "tau": 0 < self.tau <= 1,
+            "buffer_size": self.buffer_size >= 1,
+            "batch_size": self.batch_size >= 1,
+            "learning_starts": self.learning_starts >= 0,
+            "update_every": self.update_every >= 1,
+            "updates_per_step": self.updates_per_step >= 0,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(f"DDPGConfig.{name} = {getattr(self, name)!r} is out of range")
+        if not self.hidden_sizes or min(self.hidden_sizes) < 1:
+            raise ValueError(f"DDPGConfig.hidden_sizes must be positive, got {self.hidden_sizes}")
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["hidden_sizes"] = list(self.hidden_sizes)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> DDPGConfig:
+        d = dict(d)
+        d["hidden_sizes"] = tuple(d["hidden_sizes"])
+        d["noise"] = OUNoiseConfig(**d["noise"])
+        return cls(**d)
+
+
+def resolve_device(name: str) -> torch.device:
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, batch_norm: bool) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for width in hidden:
+        layers.append(nn.Linear(in_dim, width))
+        if batch_norm:
+            layers.append(nn.BatchNorm1d(width))
+        layers.append(nn.ReLU())
+        in_dim = width
+    last = nn.Linear(in_dim, out_dim)
+    nn.init.uniform_(last.weight, -3e-3, 3e-3)
+    nn.init.uniform_(last.bias, -3e-3, 3e-3)
+    layers.append(last)
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """mu(s): observation -> action in [-1, 1]^act_dim (tanh output, Figure 5)."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], batch_norm: bool):
+        super().__init__()
+        self.net = mlp(obs_dim, hidden, act_dim, batch_norm)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return torch.tanh(self.net(obs))
+
+
+class Critic(nn.Module):
+    """Q(s, a) on the concatenated observation and normalised action."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], batch_norm: bool):
+        super().__init__()
+        self.net = mlp(obs_dim + act_dim, hidden, 1, batch_norm)
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.net(torch.cat([obs, action], dim=-1))
+
+
+def box_dims(observation_space: gym.Space, action_space: gym.Space) -> tuple[int, int]:
+    """Flat sizes of a Box observation and a bounded Box action space (else ValueError)."""
+    if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
+        raise ValueError(f"DDPG needs a 1-D Box observation space, got {observation_space}")
+    if not isinstance(action_space, gym.spaces.Box) or len(action_space.shape) != 1:
+        raise ValueError(f"DDPG needs a 1-D Box action space, got {action_space}")
+    if not (np.all(np.isfinite(action_space.low)) and np.all(np.isfinite(action_space.high))):
+        raise ValueError(f"DDPG needs finite action bounds, got {action_space}")
+    return observation_space.shape[0], action_space.shape[0]
+
+
+def _optimizer(
+    params: list[dict[str, Any]], lr: float, config: DDPGConfig
+) -> torch.optim.Optimizer:
+    if config.optimizer == "rmsprop":
+        return torch.optim.RMSprop(
+            params, lr=lr, alpha=config.rmsprop_alpha, eps=config.optimizer_eps
+        )
+    if config.optimizer == "adam":
+        return torch.optim.Adam(params, lr=lr, eps=config.optimizer_eps)
+    raise ValueError(f"unknown optimizer {config.optimizer!r} (expected 'rmsprop' or 'adam')")
+
+
+def _param_groups(net: nn.Module, l2: float) -> list[dict[str, Any]]:
+    decay, no_decay = [], []
+    for module in net.modules():
+        for name, p in module.named_parameters(recurse=False):
+            (decay if isinstance(module, nn.Linear) and name == "weight" else no_decay).append(p)
+    return [{"params": decay, "weight_decay": l2}, {"params": no_decay, "weight_decay": 0.0}]
+
+
+def _clip_gradients(net: nn.Module, threshold: float, method: str) -> None:
+    if math.isinf(threshold):
+        return
+    if method == "global":
+        nn.utils.clip_grad_norm_(net.parameters(), threshold)
+        return
+    for p in net.parameters():
+        if p.grad is not None:
+            nn.utils.clip_grad_norm_([p], threshold)
+
+
+@torch.no_grad()
+def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """target <- (1 - tau) target + tau source on parameters and float buffers (BN stats)."""
+    for t, s in zip(target.parameters(), source.parameters(), strict=True):
+        t.lerp_(s, tau)
+    for t, s in zip(target.buffers(), source.buffers(), strict=True):
+        if t.dtype.is_floating_point:
+            t.lerp_(s, tau)
+        else:
+            t.copy_(s)
+
+
+class DDPG:
+    """A DDPG learner for one Box observation space and one bounded Box action space.
+
+    Parameters
+    ----------
+    observation_space, action_space
+        The env's spaces (``env.observation_space``, ``env.action_space``).
+    config
+        Hyper-parameters; ``config.seed`` fixes initialisation, sampling and noise.
+    """
+
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: DDPGConfig | None = None,
+    ) -> None:
+        self.config = config = config or DDPGConfig()
+        self.obs_dim, self.act_dim = box_dims(observation_space, action_space)
+        self.observation_space, self.action_space = observation_space, action_space
+        self.device = resolve_device(config.device)
+        torch.manual_seed(config.seed)
+        hidden, bn = tuple(config.hidden_sizes), config.batch_norm
+        self.actor = Actor(self.obs_dim, self.act_dim, hidden, bn).to(self.device)
+        self.critic = Critic(self.obs_dim, self.act_dim, hidden, bn).to(self.device)
+        self.actor_target = copy.deepcopy(self.actor).eval()
+        self.critic_target = copy.deepcopy(self.critic).eval()
+        self.actor_optimizer = _optimizer(
+            _param_groups(self.actor, config.l2), config.actor_lr, config
+        )
+        self.critic_optimizer = _optimizer(
+            _param_groups(self.critic, config.l2), config.critic_lr, config
+        )
+        seeds = np.random.SeedSequence(config.seed).spawn(2)
+        self.sample_rng = np.random.default_rng(seeds[0])
+        self.noise = OrnsteinUhlenbeckNoise(
+            (self.act_dim,), config.noise, np.random.default_rng(seeds[1])
+        )
+        self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, self.act_dim)
+        self.global_step = 0  # environment steps taken while learning
+        self.updates = 0  # gradient updates done
+        self.episodes = 0  # episodes finished while learning
+        low, high = action_space.low.astype(np.float64), action_space.high.astype(np.float64)
+        self._action_mid, self._action_half = (high + low) / 2.0, (high - low) / 2.0
+
+    # ----------------------------------------------------------------------------- acting
+    def to_env_action(self, normalised: np.ndarray) -> np.ndarray:
+        """The one place where [-1, 1]^n maps affinely onto the env's action bounds."""
+        a = self._action_mid + self._action_half * np.clip(normalised, -1.0, 1.0)
+        return a.astype(self.action_space.dtype)
+
+    @torch.no_grad()
+    def policy(self, observation: np.ndarray) -> np.ndarray:
+        """Deterministic normalised action mu(s) in [-1, 1]^n (BN in eval mode)."""
+        self.actor.eval()
+        obs = torch.as_tensor(np.asarray(observation, dtype=np.float32), device=self.device)
+        return self.actor(obs.unsqueeze(0))[0].cpu().numpy().astype(np.float64)
+
+    def explore(self, observation: np.ndarray) -> np.ndarray:
+        """mu(s) plus OU noise, clipped to [-1, 1] (normalised)."""
+        return np.clip(self.policy(observation) + self.noise.sample(), -1.0, 1.0)
+
+    # ----------------------------------------------------------------------------- learning
+    def observe(
+        self,
+        observation: np.ndarray,
+        action: np.ndarray,
+        reward: float,
+        next_observation: np.ndarray,
+        terminated: bool,
+    ) -> dict[str, float]:
+        """Store one transition (normalised action), then run the updates that are due."""
+        self.buffer.add(observation, action, reward, next_observation, terminated)
+        self.global_step += 1
+        c = self.config
+        losses: dict[str, float] = {}
+        if len(self.buffer) >= max(c.learning_starts, 1) and self.global_step % c.update_every == 0:
+            for _ in range(c.updates_per_step):
+                losses = self.update()
+        return losses
+
+    def update(self) -> dict[str, float]:
+        """One critic and one actor gradient step on a sampled minibatch, then soft targets."""
+        c = self.config
+        batch = self.buffer.sample(c.batch_size, self.sample_rng, self.device)
+        with torch.no_grad():
+            next_q = self.critic_target(
+                batch.next_observations, self.actor_target(batch.next_observations)
+            )
+            target_q = batch.rewards + c.gamma * (1.0 - batch.terminated) * next_q
+
+        self.critic.train()
+        critic_loss = nn.functional.mse_loss(
+            self.critic(batch.observations, batch.actions), target_q
+        )
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        _clip_gradients(self.critic, c.critic_grad_clip, c.clip_method)
+        self.critic_optimizer.step()
+
+        self.actor.train()
+        self.critic.eval()
+        actor_loss = -self.critic(batch.observations, self.actor(batch.observations)).mean()
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        _clip_gradients(self.actor, c.actor_grad_clip, c.clip_method)
+        self.actor_optimizer.step()
+        self.critic_optimizer.zero_grad(set_to_none=True)  # drop the actor loss's critic grads
+
+        soft_update(self.actor_target, self.actor, c.tau)
+        soft_update(self.critic_target, self.critic, c.tau)
+        self.updates += 1
+        return {
+            "loss/critic": critic_loss.item(),
+            "loss/actor": actor_loss.item(),
+            "q/mean": -actor_loss.item(),
+        }
+
+    # ----------------------------------------------------------------------------- state
+    def state_dict(self, include_buffer: bool = True) -> dict[str, Any]:
+        state = {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "noise": self.noise.state_dict(),
+            "sample_rng": self.sample_rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "counters": {
+                "global_step": self.global_step,
+                "updates": self.updates,
+                "episodes": self.episodes,
+            },
+        }
+        if include_buffer:
+            state["buffer"] = self.buffer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.actor_target.load_state_dict(state["actor_target"])
+        self.critic_target.load_state_dict(state["critic_target"])
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.noise.load_state_dict(state["noise"])
+        self.sample_rng.bit_generator.state = state["sample_rng"]
+        torch.set_rng_state(state["torch_rng"])
+        counters = state["counters"]
+        self.global_step, self.updates = int(counters["global_step"]), int(counters["updates"])
+        self.episodes = int(counters["episodes"])
+        if "buffer" in state:
+            self.buffer.load_state_dict(state["buffer"])
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode returned."""
+
+    episode_return: float
+    length: int
+    terminated: bool
+    truncated: bool
+    last_info: dict[str, Any]
+    losses: dict[str, float]
+
+
+def run_episode(
+    env: gym.Env, agent: DDPG, seed: int | None, learn: bool = True, step_callback: Any = None
+) -> EpisodeResult:
+    """Roll out one episode; with ``learn`` explore, store transitions and update.
+
+    ``seed`` goes to ``env.reset``. Without ``learn`` the policy acts deterministically
+    and nothing is stored. ``step_callback(info)`` is called after every step if given.
+    """
+    obs, info = env.reset(seed=seed)
+    if learn:
+        agent.noise.reset()
+    total, length, losses = 0.0, 0, {}
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = agent.explore(obs) if learn else agent.policy(obs)
+        next_obs, reward, terminated, truncated, info = env.step(agent.to_env_action(action))
+        total += float(reward)
+        length += 1
+        if learn:
+            losses = agent.observe(obs, action, float(reward), next_obs, terminated) or losses
+        if step_callback is not None:
+            step_callback(info)
+        obs = next_obs
+    if learn:
+        agent.episodes += 1
+    return EpisodeResult(total, length, bool(terminated), bool(truncated), info, losses)
+
+
+def learn(
+    env: gym.Env,
+    agent: DDPG,
+    total_episodes: int,
+    seed: int,
+    on_episode: Any = None,
+) -> list[EpisodeResult]:
+    """Train until ``agent.episodes == total_episodes``; resumable at episode boundaries.
+
+    Episode ``k`` (counted from 0 over the whole run, resumed or not) resets the env with
+    seed ``seed + k``, so a run interrupted after episode ``k`` and resumed from a
+    checkpoint taken there continues exactly as an uninterrupted run would.
+    ``on_episode(result)`` runs after each episode (logging, checkpointing).
+    """
+    results = []
+    while agent.episodes < total_episodes:
+        result = run_episode(env, agent, seed=seed + agent.episodes, learn=True)
+        results.append(result)
+        if on_episode is not None:
+            on_episode(result)
+    return results

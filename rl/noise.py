@@ -1,0 +1,108 @@
+"""Exploration noise for continuous actions.
+
+The paper trained with MATLAB's Reinforcement Learning Toolbox, whose DDPG explores with
+an Ornstein-Uhlenbeck process parameterised in a particular way (Table 2: "initial
+variance 50, decay rate 1e-4"). :class:`OrnsteinUhlenbeckNoise` implements that
+parameterisation exactly, so the paper's numbers mean here what they meant there:
+
+    x[k+1] = x[k] + mean_attraction * (mean - x[k]) * Ts + sigma[k] * sqrt(Ts) * N(0, 1)
+    sigma[k+1] = max(sigma[k] * (1 - decay_rate), sigma_min)
+
+The toolbox calls ``sigma`` the "variance" although it multiplies a standard normal draw,
+i.e. it acts as a standard deviation. With sigma = 50 and Ts = 0.02 s the first steps add
+noise of standard deviation about 7 to actions living in [-1, 1] (bang-bang exploration);
+the half-life of sigma is ln 0.5 / ln(1 - 1e-4), about 6931 steps. The process state
+``x`` restarts at ``mean`` at every episode; sigma keeps decaying across episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class OUNoiseConfig:
+    """Parameters of :class:`OrnsteinUhlenbeckNoise` (MATLAB ``rlDDPGAgentOptions`` names)."""
+
+    initial_sigma: float = 50.0
+    """Initial 'variance' (acts as a standard deviation per sqrt(s)) on normalised actions;
+    Table 2 of the paper: 50."""
+    decay_rate: float = 1e-4
+    """sigma is multiplied by (1 - decay_rate) after every step; Table 2: 1e-4."""
+    sigma_min: float = 0.0
+    """Floor of sigma (MATLAB ``StandardDeviationMin``, default 0)."""
+    mean_attraction: float = 0.15
+    """Mean attraction constant in 1/s (MATLAB default 0.15; the paper does not change it)."""
+    sample_time_s: float = 0.02
+    """Ts of the discretised process in s; the agent's sample time, Table 2: 0.02 s."""
+
+    def __post_init__(self) -> None:
+        if not self.initial_sigma >= 0.0:
+            raise ValueError(f"initial_sigma must be >= 0, got {self.initial_sigma}")
+        if not 0.0 <= self.decay_rate < 1.0:
+            raise ValueError(f"decay_rate must lie in [0, 1), got {self.decay_rate}")
+        if not self.sigma_min >= 0.0:
+            raise ValueError(f"sigma_min must be >= 0, got {self.sigma_min}")
+        if not self.mean_attraction >= 0.0:
+            raise ValueError(f"mean_attraction must be >= 0 1/s, got {self.mean_attraction}")
+        if not self.sample_time_s > 0.0:
+            raise ValueError(f"sample_time_s must be > 0 s, got {self.sample_time_s}")
+
+
+class OrnsteinUhlenbeckNoise:
+    """MATLAB-style Ornstein-Uhlenbeck noise with a decaying 'variance'.
+
+    Parameters
+    ----------
+    shape
+        Shape of one noise sample (the action shape).
+    config
+        Process parameters.
+    rng
+        Source of the normal draws; the noise is reproducible given its state.
+    """
+
+    def __init__(
+        self, shape: tuple[int, ...], config: OUNoiseConfig, rng: np.random.Generator
+    ) -> None:
+        self.shape = tuple(shape)
+        self.config = config
+        self.rng = rng
+        self.mean = np.zeros(self.shape)
+        self.sigma = float(config.initial_sigma)
+        self.state = self.mean.copy()
+
+    def reset(self) -> None:
+        """Restart the process at its mean (episode start); sigma is not reset."""
+        self.state = self.mean.copy()
+
+    def sample(self) -> np.ndarray:
+        """Advance one step and return the new noise value (shape ``self.shape``)."""
+        c = self.config
+        ts = c.sample_time_s
+        draw = self.rng.standard_normal(self.shape)
+        self.state = (
+            self.state
+            + c.mean_attraction * (self.mean - self.state) * ts
+            + self.sigma * np.sqrt(ts) * draw
+        )
+        self.sigma = max(self.sigma * (1.0 - c.decay_rate), c.sigma_min)
+        return self.state.copy()
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "state": self.state.tolist(),
+            "sigma": self.sigma,
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        values = np.asarray(state["state"], dtype=float)
+        if values.shape != self.shape:
+            raise ValueError(f"noise state has shape {values.shape}, expected {self.shape}")
+        self.state = values
+        self.sigma = float(state["sigma"])
+        self.rng.bit_generator.state = state["rng"]
