@@ -43,6 +43,7 @@ CLOSURE_RGBA = (1.0, 1.0, 1.0, 0.45)
 GHOST_RGBA = (0.3, 0.9, 0.4, 0.3)
 """The reference-pose ghost platform: translucent green."""
 _CLOSURE_RADIUS_M = 0.04
+_GHOST_SCALE = 1.04
 
 
 def pose_matrix(pose) -> np.ndarray:
@@ -117,6 +118,7 @@ class StewartScene:
             (int(cm.joint1_id), cm.joint1_placement.copy()) for cm in stewart.cms
         ]
         self._leg_colors: list[tuple | None] = [None] * len(self.legs)
+        self._static_placed = False
         self._draw_closures()
         self.ghost = ghost
         if ghost:
@@ -246,8 +248,11 @@ class StewartScene:
             else:
                 frame = pose_matrix(reference_pose)
             objects = self.visual_model.geometryObjects
+            # A little larger than the platform, so that a ghost on the platform does not
+            # flicker against it (equal surfaces fight for the depth buffer).
+            grow = np.diag([_GHOST_SCALE, _GHOST_SCALE, _GHOST_SCALE, 1.0])
             for i in self.platform_objects:
-                out[self.ghost_node(i)] = frame @ objects[i].placement.homogeneous
+                out[self.ghost_node(i)] = frame @ objects[i].placement.homogeneous @ grow
         return out
 
     def static_transforms(self) -> dict[str, np.ndarray]:
@@ -260,8 +265,10 @@ class StewartScene:
 
     def show(self, pose, reference_pose=None, leg_rgb=None) -> None:
         """Place everything at ``pose`` (and the ghost at ``reference_pose``) now."""
-        for path, matrix in self.static_transforms().items():
-            self.vis[path].set_transform(matrix)
+        if not self._static_placed:
+            for path, matrix in self.static_transforms().items():
+                self.vis[path].set_transform(matrix)
+            self._static_placed = True
         for path, matrix in self.transforms(pose, reference_pose).items():
             self.vis[path].set_transform(matrix)
         if leg_rgb is not None:

@@ -1,0 +1,270 @@
+"""``stewart-pin view``: the platform in meshcat, in the browser.
+
+Modes
+-----
+* no ``--run``, no ``--live``: the platform at a pose (mid-stroke by default);
+* ``--run FILE``: replay of a recorded run with meshcat's animation controls (Open
+  Controls → Animations: play, pause, reset, time scrubber, time scale);
+* ``--live``: the simulator runs in real time under PID (or ``--policy``) and the viewer
+  follows it, with the reference pose as a translucent ghost;
+* ``--export OUT.html``: instead of serving, write one standalone HTML file (no server
+  needed to open it) of the pose or the replay.
+
+The server binds loopback only; its URL is printed.  Bad input (missing or damaged run
+file, a run from another geometry, a port in use, an out-of-range option) gives one line
+on stderr and exit status 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+__all__ = ["Args", "main", "run_view"]
+
+EXIT_BAD_INPUT = 2
+
+
+@dataclass
+class Args:
+    """Show the Stewart platform in meshcat: a pose, a recorded run, or a live simulation."""
+
+    run: Path | None = None
+    """Recorded run file to replay (written by the simulator's recording)."""
+    export: Path | None = None
+    """Write a standalone HTML file of the scene (with the replay when --run is given) and exit."""
+    live: bool = False
+    """Run the simulator in real time and show the platform following the reference."""
+    case: int = 1
+    """Paper trajectory case for --live (1 or 2)."""
+    policy: Path | None = None
+    """Trained DDPG-PID policy for --live (default: the fixed-gain PID baseline)."""
+    duration_s: float | None = None
+    """Simulated time for --live, s (default: the whole trajectory)."""
+    speed: float = 1.0
+    """Playback speed of --run and --live, times real time (> 0)."""
+    fps: float = 30.0
+    """Frame rate of the replay animation, frames per second of playback (> 0)."""
+    color_by: Literal["error", "pressure", "none"] = "error"
+    """Colour the cylinders by tracking error |e| or by load pressure p_A - p_B."""
+    color_scale: float | None = None
+    """Top of the colour scale: m for error (default the run's largest), Pa for pressure (default p_s)."""
+    pose: tuple[float, float, float, float, float, float] | None = None
+    """Static pose to show: x y z (m, z absolute) phi gamma theta (rad); default mid-stroke."""
+    geometry: Path | None = None
+    """JSON file of a Geometry (stewart_pin.params.to_dict); default Table 1, or the run's own."""
+    port: int | None = None
+    """Web port of the viewer (default: first free port from 7000)."""
+    host: str = "127.0.0.1"
+    """Interface to serve on (loopback by default)."""
+    open_browser: bool = False
+    """Open the viewer's URL in the default web browser."""
+    serve_s: float | None = None
+    """Keep serving this many seconds after drawing, then exit (default: until Ctrl-C)."""
+    screenshot: Path | None = None
+    """Also render the view to this PNG file in headless Chromium (needs chromium)."""
+
+
+def _load_geometry(path: Path):
+    from stewart_pin.params import Geometry, ParameterError, from_dict
+    from viz.server import ViewerError
+
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ViewerError(f"geometry file {path} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ViewerError(f"geometry file {path} is not readable JSON: {exc}") from None
+    if isinstance(data, dict) and "geometry" in data and isinstance(data["geometry"], dict):
+        data = data["geometry"]
+    try:
+        return from_dict(Geometry, data)
+    except (ParameterError, TypeError, ValueError) as exc:
+        raise ViewerError(f"geometry file {path}: {exc}") from None
+
+
+def _check_options(args: Args) -> None:
+    from viz.server import ViewerError
+
+    if args.live and args.run is not None:
+        raise ViewerError("--live and --run are exclusive: replay a run, or simulate one")
+    if args.live and args.export is not None:
+        raise ViewerError(
+            "--export writes a replay; record the run, then --run FILE --export OUT.html"
+        )
+    if not args.speed > 0:
+        raise ViewerError(f"--speed must be > 0; got {args.speed}")
+    if not args.fps > 0:
+        raise ViewerError(f"--fps must be > 0; got {args.fps}")
+    if args.color_scale is not None and not args.color_scale > 0:
+        raise ViewerError(f"--color-scale must be > 0; got {args.color_scale}")
+    if args.serve_s is not None and not args.serve_s >= 0:
+        raise ViewerError(f"--serve-s must be >= 0; got {args.serve_s}")
+    if args.duration_s is not None and not args.duration_s > 0:
+        raise ViewerError(f"--duration-s must be > 0; got {args.duration_s}")
+    if args.case not in (1, 2):
+        raise ViewerError(f"--case must be 1 or 2; got {args.case}")
+    if args.policy is not None and not args.live:
+        raise ViewerError("--policy is for --live")
+    if args.export is not None and args.export.is_dir():
+        raise ViewerError(f"--export {args.export} is a directory; give a file name")
+
+
+def _static_pose(args: Args, geometry):
+    import numpy as np
+
+    from stewart_pin.kinematics import check_stroke, inverse_kinematics, mid_stroke_pose
+    from viz.server import ViewerError
+
+    if args.pose is None:
+        return mid_stroke_pose(geometry)
+    pose = np.asarray(args.pose, dtype=float)
+    if not np.all(np.isfinite(pose)):
+        raise ViewerError(f"--pose must be finite; got {args.pose}")
+    report = check_stroke(inverse_kinematics(pose, geometry), geometry)
+    if not report.ok:
+        raise ViewerError(f"--pose {tuple(args.pose)} is out of stroke: {report.describe()}")
+    return pose
+
+
+def _write_screenshot(url: str, path: Path) -> None:
+    from viz.headless import BrowserError, HeadlessChromium
+    from viz.server import ViewerError
+
+    try:
+        with HeadlessChromium() as browser:
+            browser.open(url)
+            browser.wait_for("!!(window.viewer && viewer.scene_tree.find(['meshcat','stewart']))")
+            time.sleep(0.5)  # let the websocket deliver the scene and a frame render
+            png = browser.screenshot()
+    except BrowserError as exc:
+        raise ViewerError(f"could not render the screenshot: {exc}") from None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(png)
+    print(f"wrote {path}")
+
+
+def _hold(server, serve_s: float | None) -> None:
+    if serve_s is None:
+        print("serving; press Ctrl-C to stop")
+    deadline = None if serve_s is None else time.monotonic() + serve_s
+    while deadline is None or time.monotonic() < deadline:
+        if not server.alive():
+            from viz.server import ViewerError
+
+            raise ViewerError("the meshcat server stopped")
+        time.sleep(0.1 if deadline is None else min(0.1, max(0.0, deadline - time.monotonic())))
+
+
+def run_view(args: Args) -> int:
+    """Do what ``args`` asks; raises :class:`viz.server.ViewerError` on bad input."""
+    from stewart_pin.params import Geometry
+
+    _check_options(args)
+    geometry = _load_geometry(args.geometry) if args.geometry is not None else None
+
+    run = None
+    if args.run is not None:
+        from viz.replay import check_consistency, check_geometry
+        from viz.runs import load_run
+
+        run = load_run(args.run)
+        if geometry is not None:
+            check_geometry(run, geometry, source=f"run file {args.run}")
+        check_consistency(run, source=f"run file {args.run}")
+        geometry = run.geometry
+    geometry = Geometry() if geometry is None else geometry
+
+    from stewart_pin.model import StewartModel
+    from viz.scene import StewartScene
+
+    stewart = StewartModel(geometry)
+
+    def draw(visualizer) -> StewartScene:
+        scene = StewartScene(stewart, visualizer)
+        scene.set_camera()
+        if run is not None:
+            from viz.replay import build_animation
+
+            first_ref = None if run.reference_pose is None else run.reference_pose[0]
+            scene.show(run.pose[0], first_ref)
+            anim, times = build_animation(
+                scene, run, args.fps, args.speed, args.color_by, args.color_scale
+            )
+            visualizer.set_animation(anim, play=True, repetitions=1)
+            print(
+                f"replay: {run.duration_s:.3g} s of run in {times.size} frames, "
+                f"{run.duration_s / args.speed:.3g} s at {args.speed:g}x, colour by {args.color_by}"
+            )
+        else:
+            scene.show(_static_pose(args, geometry))
+        return scene
+
+    if args.export is not None:
+        from viz.static import offline_visualizer
+
+        visualizer = offline_visualizer()
+        draw(visualizer)
+        args.export.parent.mkdir(parents=True, exist_ok=True)
+        args.export.write_text(visualizer.static_html(), encoding="utf-8")
+        print(f"wrote {args.export} ({args.export.stat().st_size / 1e6:.2f} MB)")
+        if args.screenshot is not None:
+            _write_screenshot(args.export.resolve().as_uri(), args.screenshot)
+        return 0
+
+    from viz.server import MeshcatServer
+
+    with MeshcatServer(port=args.port, host=args.host) as server:
+        print(f"meshcat viewer: {server.web_url}", flush=True)
+        visualizer = server.visualizer()
+        scene = draw(visualizer) if not args.live else None
+        if args.open_browser:
+            import webbrowser
+
+            webbrowser.open(server.web_url, new=2)
+        if args.live:
+            from viz.live import run_live
+
+            scene = StewartScene(stewart, visualizer)
+            scene.set_camera()
+            run_live(
+                scene,
+                case=args.case,
+                policy=args.policy,
+                duration_s=args.duration_s,
+                speed=args.speed,
+                color_by=args.color_by,
+                color_scale=args.color_scale,
+                geometry=geometry,
+            )
+        if args.screenshot is not None:
+            _write_screenshot(server.web_url, args.screenshot)
+        try:
+            _hold(server, args.serve_s)
+        except KeyboardInterrupt:
+            print("stopped")
+    return 0
+
+
+def main(argv: list[str]) -> int:
+    """Entry point of ``stewart-pin view``."""
+    import tyro
+
+    from viz.server import ViewerError
+
+    args = tyro.cli(Args, args=argv, prog="stewart-pin view")
+    try:
+        return run_view(args)
+    except ViewerError as exc:
+        print(f"stewart-pin view: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

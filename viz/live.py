@@ -1,0 +1,180 @@
+"""Live view: the simulator steps in (scaled) real time and the viewer follows.
+
+Each agent step (0.02 s of simulated time) the platform, legs and closure markers are
+placed at the simulated pose, the ghost at the trajectory's reference pose, and the
+cylinders recoloured by tracking error or load pressure.  The loop sleeps so that
+simulated time advances at ``speed`` × wall-clock time; when the simulator is slower
+than that, it runs as fast as it can and the summary says so.
+
+The controller is the paper's fixed-gain PID, or a trained DDPG-PID policy loaded
+through :mod:`rl.checkpoint` and acting through the Gymnasium env (the agent sees only
+the Gymnasium API, as in training).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stewart_pin.params import Geometry
+from viz.replay import ERROR_COLORMAP, PRESSURE_COLORMAP
+from viz.scene import StewartScene, colormap_rgb
+from viz.server import ViewerError
+
+__all__ = ["LiveSummary", "run_live", "DEFAULT_LIVE_ERROR_SCALE_M"]
+
+DEFAULT_LIVE_ERROR_SCALE_M = 5e-3
+"""Top of the live error colour scale, m: the env's error normalisation (5 mm)."""
+
+
+@dataclass(frozen=True)
+class LiveSummary:
+    """What a live run did."""
+
+    simulated_s: float
+    wall_s: float
+    steps: int
+    max_abs_error_m: float
+    failure: str | None
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second (1 = real time)."""
+        return self.simulated_s / self.wall_s if self.wall_s > 0 else float("inf")
+
+
+def _leg_rgb(sim, color_by: str, color_scale: float | None) -> np.ndarray | None:
+    if color_by == "none":
+        return None
+    if color_by == "error":
+        scale = DEFAULT_LIVE_ERROR_SCALE_M if color_scale is None else color_scale
+        return colormap_rgb(np.abs(sim.error_m), ERROR_COLORMAP, 0.0, scale)
+    # Simulator state layout (stewart_pin.sim_kernels): p_A at 24:30, p_B at 30:36.
+    load = sim.state[24:30] - sim.state[30:36]
+    scale = sim.actuator.supply_pressure_pa if color_scale is None else color_scale
+    return colormap_rgb(load, PRESSURE_COLORMAP, -scale, scale)
+
+
+class _PIDDriver:
+    """The paper's fixed gains, straight on the simulator."""
+
+    def __init__(self, case: int, duration_s: float | None, geometry: Geometry, model):
+        from stewart_pin.simulator import Simulator
+        from stewart_pin.trajectories import paper_case
+
+        traj = (
+            paper_case(case, geometry=geometry)
+            if duration_s is None
+            else paper_case(case, duration_s, geometry=geometry)
+        )
+        self.sim = Simulator(traj, geometry=geometry, record=False, model=model)
+        self.failure: str | None = None
+
+    def step(self) -> bool:
+        from stewart_pin.simulator import SimulationError
+
+        try:
+            self.sim.step()
+        except SimulationError as exc:
+            self.failure = str(exc)
+            return False
+        return not self.sim.done
+
+
+class _PolicyDriver:
+    """A trained policy acting through the Gymnasium env."""
+
+    def __init__(self, policy: Path, case: int, duration_s: float | None):
+        import gymnasium as gym
+
+        import rl
+        from rl.checkpoint import CheckpointError, load_agent
+
+        if not policy.exists():
+            raise ViewerError(f"policy file {policy} does not exist")
+        kwargs = {"case": case}
+        if duration_s is not None:
+            kwargs["duration_s"] = duration_s
+        self.env = gym.make(rl.ENV_ID, **kwargs)
+        try:
+            self.agent, _ = load_agent(
+                policy, rl.ENV_ID, self.env.observation_space, self.env.action_space, device="cpu"
+            )
+        except CheckpointError as exc:
+            raise ViewerError(f"policy file {policy}: {exc}") from None
+        self.obs, _ = self.env.reset(seed=0)
+        self.failure: str | None = None
+
+    @property
+    def sim(self):
+        return self.env.unwrapped.simulator
+
+    def step(self) -> bool:
+        action = self.agent.policy(self.obs)
+        self.obs, _, terminated, truncated, info = self.env.step(action)
+        if terminated:
+            self.failure = info.get("failure", "terminated")
+        return not (terminated or truncated)
+
+
+def run_live(
+    scene: StewartScene,
+    case: int = 1,
+    policy: Path | None = None,
+    duration_s: float | None = None,
+    speed: float = 1.0,
+    color_by: str = "error",
+    color_scale: float | None = None,
+    geometry: Geometry | None = None,
+    max_steps: int | None = None,
+    progress: bool = True,
+) -> LiveSummary:
+    """Simulate and show until the trajectory ends (or ``max_steps`` agent steps)."""
+    if not speed > 0:
+        raise ViewerError(f"--speed must be > 0; got {speed}")
+    geometry = Geometry() if geometry is None else geometry
+    if policy is None:
+        driver = _PIDDriver(case, duration_s, geometry, scene.stewart)
+    else:
+        driver = _PolicyDriver(Path(policy), case, duration_s)
+    sim = driver.sim
+    n_total = int(round(sim.trajectory.duration_s / sim.config.agent_step_s))
+    if max_steps is not None:
+        n_total = min(n_total, max_steps)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_total, desc=f"live case {case}", unit="step", leave=False)
+    scene.show(sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, color_scale))
+    start = time.monotonic()
+    t0 = sim.t_s
+    steps, worst = 0, 0.0
+    running = True
+    while running and steps < n_total:
+        running = driver.step()
+        sim = driver.sim
+        steps += 1
+        worst = max(worst, float(np.max(np.abs(sim.error_m))))
+        scene.show(
+            sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, color_scale)
+        )
+        if bar is not None:
+            bar.update(1)
+        lag = start + (sim.t_s - t0) / speed - time.monotonic()
+        if lag > 0:
+            time.sleep(lag)
+    if bar is not None:
+        bar.close()
+    wall = time.monotonic() - start
+    summary = LiveSummary(sim.t_s - t0, wall, steps, worst, driver.failure)
+    print(
+        f"live: {summary.simulated_s:.3g} s simulated in {wall:.3g} s wall "
+        f"({summary.real_time_factor:.2f}x real time, asked {speed:g}x), "
+        f"max |e| = {worst * 1e3:.3g} mm"
+        + (f"; stopped: {driver.failure}" if driver.failure else "")
+    )
+    return summary
