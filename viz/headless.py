@@ -28,7 +28,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-__all__ = ["BrowserError", "HeadlessChromium", "find_chromium", "CHROMIUM_FLAGS"]
+__all__ = ["BrowserError", "HeadlessChromium", "MeshcatPage", "find_chromium", "CHROMIUM_FLAGS"]
 
 # Flags for a sandbox-free, network-quiet headless run.  Without the background-networking
 # flags Chromium keeps opening connections the closed network refuses; the SwiftShader
@@ -124,6 +124,13 @@ class HeadlessChromium:
         self._ws = self._run(self._connect(page_url))
         self.call("Page.enable")
         self.call("Runtime.enable")
+        self.call(
+            "Emulation.setDeviceMetricsOverride",
+            width=self.width,
+            height=self.height,
+            deviceScaleFactor=1,
+            mobile=False,
+        )
 
     def close(self) -> None:
         """Stop Chromium and remove its profile."""
@@ -258,3 +265,93 @@ class HeadlessChromium:
         """PNG bytes of the page as rendered now."""
         data = self.call("Page.captureScreenshot", format="png")["data"]
         return base64.b64decode(data)
+
+
+class MeshcatPage:
+    """Reads a meshcat page back through its ``viewer`` object (scene tree, animation).
+
+    Paths are meshcat paths below the root, as in Python (``"stewart/closures/leg1"``);
+    positions are in meshcat's world frame (z up), i.e. relative to the ``/meshcat`` node,
+    which meshcat rotates into three.js's y-up frame.
+    """
+
+    def __init__(self, browser: HeadlessChromium):
+        self.browser = browser
+
+    @staticmethod
+    def _js_path(path: str) -> str:
+        parts = ["meshcat", *[p for p in path.split("/") if p]]
+        return json.dumps(parts)
+
+    def wait_ready(self, path: str = "stewart", timeout_s: float | None = None) -> None:
+        """Wait until the viewer exists and holds a node with a drawn object at ``path``."""
+        parts = json.dumps(["meshcat", *[p for p in path.split("/") if p]])
+        self.browser.wait_for(
+            "(() => { if (typeof viewer === 'undefined' || !viewer.scene_tree) return false;"
+            f" let n = viewer.scene_tree; for (const p of {parts}) {{"
+            " n = n.children[p]; if (n === undefined) return false; }"
+            " return Object.keys(n.children).length > 0; })()",
+            timeout_s,
+        )
+
+    def children(self, path: str) -> list[str]:
+        """Names of the children of ``path`` in the scene tree ([] if absent)."""
+        return self.browser.evaluate(
+            f"(() => {{ let n = viewer.scene_tree; for (const p of {self._js_path(path)}) {{"
+            " n = n.children[p]; if (n === undefined) return []; }"
+            " return Object.keys(n.children); })()"
+        )
+
+    def object_type(self, path: str) -> str | None:
+        """three.js type of the drawn object at ``path`` (its ``<object>`` child), or None."""
+        return self.browser.evaluate(
+            f"(() => {{ let n = viewer.scene_tree; for (const p of {self._js_path(path)}) {{"
+            " n = n.children[p]; if (n === undefined) return null; }"
+            " const o = n.children['<object>']; if (o === undefined) return null;"
+            " return o.object.type + ':' + (o.object.geometry ? o.object.geometry.type : ''); })()"
+        )
+
+    def positions(self, paths: list[str]) -> list[list[float]]:
+        """World positions (meshcat frame, m) of the nodes at ``paths``."""
+        js_paths = "[" + ",".join(self._js_path(p) for p in paths) + "]"
+        return self.browser.evaluate(
+            "(() => { const root = viewer.scene_tree.children['meshcat'].object;"
+            " root.updateMatrixWorld(true); const inv = root.matrixWorld.clone().invert();"
+            f" return {js_paths}.map(parts => {{ let n = viewer.scene_tree;"
+            " for (const p of parts) { n = n.children[p]; if (n === undefined) return null; }"
+            " const m = inv.clone().multiply(n.object.matrixWorld).elements;"
+            " return [m[12], m[13], m[14]]; }); })()"
+        )
+
+    def color(self, path: str) -> list[float] | None:
+        """RGB in [0, 1] of the material of the object drawn at ``path``."""
+        return self.browser.evaluate(
+            f"(() => {{ let n = viewer.scene_tree; for (const p of {self._js_path(path)}) {{"
+            " n = n.children[p]; if (n === undefined) return null; }"
+            " const o = n.children['<object>']; return o ? o.object.material.color.toArray() : null; })()"
+        )
+
+    def set_visible(self, path: str, visible: bool) -> None:
+        """Show or hide the node at ``path`` and render a frame."""
+        self.browser.evaluate(
+            f"(() => {{ viewer.scene_tree.find({self._js_path(path)}).set_property("
+            f"'visible', {json.dumps(bool(visible))}); viewer.render(); return true; }})()"
+        )
+
+    def animation(self) -> dict:
+        """The loaded animation: ``duration_s`` (player time) and number of ``tracks``."""
+        return self.browser.evaluate(
+            "({duration_s: viewer.animator.duration, actions: viewer.animator.actions.length,"
+            " playing: viewer.animator.playing})"
+        )
+
+    def seek(self, time_s: float) -> None:
+        """Pause the animation at player time ``time_s`` (as meshcat's scrubber does)."""
+        self.browser.evaluate(
+            "(() => { const a = viewer.animator; a.play(); a.pause();"
+            f" a.seek({float(time_s)}); viewer.render(); return true; }})()"
+        )
+
+    def render(self) -> None:
+        """Render one frame now."""
+        self.browser.evaluate("(() => { viewer.render(); return true; })()")

@@ -31,7 +31,7 @@ class OfflineWindow:
 
     def send(self, command) -> None:
         data = command.lower()
-        path = [p for p in data["path"].split("/") if p]
+        path = [p for p in data.get("path", "").split("/") if p]
         packed = umsgpack.packb(data)
         kind = data["type"]
         if kind == "set_object":
