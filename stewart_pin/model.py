@@ -78,7 +78,7 @@ def _vector(value, name: str, size: int = 6) -> np.ndarray:
         raise ModelError(f"{name} must have shape ({size},); got {arr.shape}")
     if not np.isfinite(arr).all():
         bad = int(np.flatnonzero(~np.isfinite(arr))[0])
-        raise ModelError(f"{name} has a non-finite value {arr[bad]!r} at index {bad}")
+        raise ModelError(f"{name} has a non-finite value {float(arr[bad])!r} at index {bad}")
     return arr
 
 
