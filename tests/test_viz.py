@@ -333,3 +333,15 @@ def test_export_writes_standalone_html(tmp_path, recording_file):
     text = out.read_text()
     assert "MeshCat.Viewer" in text and "STEWART_COMMANDS" in text
     assert "http://" not in text.split("STEWART_COMMANDS")[1]  # nothing fetched from a server
+
+
+def test_live_command_runs_the_simulator(capsys):
+    assert (
+        view_main(
+            ["--live", "--duration-s", "0.2", "--speed", "4", "--port", "0", "--serve-s", "0"]
+        )
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "meshcat viewer: http://127.0.0.1:" in out
+    assert "0.2 s simulated" in out

@@ -39,6 +39,10 @@ class LiveSummary:
     steps: int
     max_abs_error_m: float
     failure: str | None
+    final_pose: np.ndarray
+    """Platform pose shown last (x, y, z in m; φ, γ, θ in rad)."""
+    final_reference_pose: np.ndarray
+    """Reference pose shown last (the ghost)."""
 
     @property
     def real_time_factor(self) -> float:
@@ -170,7 +174,15 @@ def run_live(
     if bar is not None:
         bar.close()
     wall = time.monotonic() - start
-    summary = LiveSummary(sim.t_s - t0, wall, steps, worst, driver.failure)
+    summary = LiveSummary(
+        sim.t_s - t0,
+        wall,
+        steps,
+        worst,
+        driver.failure,
+        np.array(sim.state[0:6]),
+        np.asarray(sim.trajectory.pose(sim.t_s), dtype=float),
+    )
     print(
         f"live: {summary.simulated_s:.3g} s simulated in {wall:.3g} s wall "
         f"({summary.real_time_factor:.2f}x real time, asked {speed:g}x), "

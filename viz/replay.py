@@ -228,6 +228,9 @@ def build_animation(
 
     times = playback_times(run, fps, speed)
     sampled = run.at(times)
+    if color_scale is None and color_by == "error" and run.error_m is not None:
+        # The scale of the whole run, not of the frames that happen to be sampled.
+        color_scale = float(np.abs(run.error_m).max()) or None
     colors = leg_colors(sampled, color_by, color_scale)
     anim = Animation(default_framerate=fps)
     for k in range(times.size):
