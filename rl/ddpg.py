@@ -80,6 +80,9 @@ class DDPGConfig:
     """Run the gradient updates every this many environment steps."""
     updates_per_step: int = 1
     """Gradient updates each time updates run (the paper: 1 every step)."""
+    reward_scale: float = 1.0
+    """Rewards are multiplied by this before they are stored: the critic learns scaled
+    returns, the greedy policy is unchanged (1: the paper's rewards as they are)."""
     noise: OUNoiseConfig = field(default_factory=OUNoiseConfig)
     """Exploration noise on normalised actions (Table 2: OU, 'variance' 50, decay 1e-4)."""
     seed: int = 0
@@ -101,6 +104,7 @@ class DDPGConfig:
             "learning_starts": self.learning_starts >= 0,
             "update_every": self.update_every >= 1,
             "updates_per_step": self.updates_per_step >= 0,
+            "reward_scale": self.reward_scale > 0,
         }
         for name, ok in checks.items():
             if not ok:
@@ -290,7 +294,8 @@ class DDPG:
         terminated: bool,
     ) -> dict[str, float]:
         """Store one transition (normalised action), then run the updates that are due."""
-        self.buffer.add(observation, action, reward, next_observation, terminated)
+        scaled = reward * self.config.reward_scale
+        self.buffer.add(observation, action, scaled, next_observation, terminated)
         self.global_step += 1
         c = self.config
         losses: dict[str, float] = {}

@@ -1,0 +1,392 @@
+"""``stewart-pin compare``: the paper's PID vs DDPG-PID comparison, with the best fixed gains.
+
+Writes to ``--out``: ``report.md`` (tables beside the paper's numbers, the verdict on
+each bar and on the best fixed gains), ``summary.json``, and figures: errors over time
+under the three controllers, the agent's gains over time (the paper's Figs. 9 / 12), the
+per-cylinder reductions, and the training reward curve (Fig. 13) from the policy's
+training log. The shipped policy of the case is used unless ``--policy`` names another.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tyro
+
+from rl.search import SearchConfig
+
+POLICY_DIR = Path(__file__).resolve().parent / "policies"
+
+PAPER = {
+    1: {
+        "pid": [-0.00020, 0.00030, -0.00045, -0.00024, 0.00005, -0.00027],
+        "ddpg_pid": [-0.00016, 0.00023, -0.00032, -0.00019, 0.00004, -0.00021],
+    },
+    2: {
+        "pid": [-0.00233, -0.00414, -0.00532, -0.00278, 0.00081, -0.00305],
+        "ddpg_pid": [-0.00136, -0.00230, -0.00391, -0.00172, 0.00065, -0.00215],
+    },
+}
+"""Maximum position error per cylinder (m) over the sinusoidal phase (Section 4.2)."""
+
+BARS = {"every_cylinder_min_reduction": 0.20, "case2_best_cylinder_reduction": 0.40}
+
+
+@dataclass
+class Args:
+    """The paper's comparison for one case: PID (8000, 0.1, 0.1), DDPG-PID, best fixed gains."""
+
+    case: int = 1
+    """The paper's case: 1 or 2."""
+    out: Path = Path("out/compare")
+    """Output directory (report.md, summary.json, figures)."""
+    policy: Path | None = None
+    """Policy or checkpoint file (default: the shipped rl/policies/case{case}/policy.pt)."""
+    training_log: Path | None = None
+    """progress.csv of the training run (default: beside the policy)."""
+    search: SearchConfig = field(default_factory=SearchConfig)
+    """Budget of the best-fixed-gain search."""
+    torch_threads: int = 1
+    """PyTorch intra-op threads."""
+
+
+def default_policy(case: int) -> Path:
+    return POLICY_DIR / f"case{case}" / "policy.pt"
+
+
+def load_policy_env(policy: Path, record: bool = False):
+    """The agent of a policy or checkpoint file and the evaluation env it was trained for."""
+    from rl.checkpoint import load
+    from rl.env import ENV_ID, StewartPIDEnv
+
+    payload = load(policy)
+    kwargs = dict(payload.get("extra", {}).get("env_kwargs", {}))
+    env = StewartPIDEnv(**kwargs, record=record)
+    from rl.checkpoint import load_agent
+
+    agent, _ = load_agent(policy, ENV_ID, env.observation_space, env.action_space, device="cpu")
+    return agent, env, kwargs
+
+
+def gains_summary(ro) -> dict[str, Any]:
+    out = {}
+    for name in ("kp", "ki", "kd"):
+        g = getattr(ro, name)
+        out[name] = {
+            "min": g.min(axis=0).tolist(),
+            "max": g.max(axis=0).tolist(),
+            "mean": g.mean(axis=0).tolist(),
+        }
+    return out
+
+
+def main(argv: list[str]) -> int:
+    args = tyro.cli(Args, args=argv)
+    if args.case not in (1, 2):
+        print(f"stewart-pin compare: --case must be 1 or 2, got {args.case}", file=sys.stderr)
+        return 2
+    return compare(args)
+
+
+def compare(args: Args) -> int:
+    import torch
+    from tqdm import tqdm
+
+    from rl.rollout import fixed_gains_rollout, rollout
+    from rl.search import best_fixed_gains
+
+    torch.set_num_threads(max(1, args.torch_threads))
+    policy = args.policy or default_policy(args.case)
+    if not policy.exists():
+        print(
+            f"stewart-pin compare: no policy at {policy}; train one with "
+            f"`stewart-pin train --case {args.case} --policy-out ...`",
+            file=sys.stderr,
+        )
+        return 2
+    agent, env, env_kwargs = load_policy_env(policy)
+    if env_kwargs.get("case", args.case) != args.case:
+        print(
+            f"stewart-pin compare: {policy} was trained on case {env_kwargs.get('case')}, "
+            f"not {args.case}",
+            file=sys.stderr,
+        )
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    motion_start = env.trajectory.motion_start_s
+    t0 = time.perf_counter()
+
+    pid_gains = (8000.0, 0.1, 0.1)
+    pid = fixed_gains_rollout(env, *pid_gains)
+    ddpg = rollout(env, agent.policy)
+    pid_err = pid.max_abs_error_m(motion_start)
+    with tqdm(desc="best fixed gains", unit="run") as bar:
+        found = best_fixed_gains(env, pid_err, args.search, progress=lambda _m: bar.update(1))
+    best = fixed_gains_rollout(env, found.kp, found.ki, found.kd)
+    wall = time.perf_counter() - t0
+
+    runs = {"pid": pid, "ddpg_pid": ddpg, "best_fixed_pid": best}
+    errors = {k: r.max_abs_error_m(motion_start) for k, r in runs.items()}
+    signed = {k: r.signed_max_error_m(motion_start) for k, r in runs.items()}
+    reduction = {k: (1.0 - errors[k] / pid_err) for k in ("ddpg_pid", "best_fixed_pid")}
+    paper = PAPER[args.case]
+    paper_red = 1.0 - np.abs(paper["ddpg_pid"]) / np.abs(paper["pid"])
+
+    red_d = reduction["ddpg_pid"]
+    bars = {"every_cylinder_at_least_20pct": bool(np.all(red_d >= 0.20))}
+    if args.case == 2:
+        bars["some_cylinder_at_least_40pct"] = bool(np.any(red_d >= 0.40))
+    beats = errors["ddpg_pid"] < errors["best_fixed_pid"]
+    summary = {
+        "case": args.case,
+        "policy": str(policy),
+        "env_kwargs": env_kwargs,
+        "metric": f"max |e_i| over t >= {motion_start} s (the sinusoidal phase), m",
+        "controllers": {
+            "pid": {
+                "max_abs_error_m": errors["pid"].tolist(),
+                "signed_max_error_m": signed["pid"].tolist(),
+                "gains": {"kp": pid_gains[0], "ki": pid_gains[1], "kd": pid_gains[2]},
+            },
+            "ddpg_pid": {
+                "max_abs_error_m": errors["ddpg_pid"].tolist(),
+                "signed_max_error_m": signed["ddpg_pid"].tolist(),
+                "gains": {"schedule": "policy", **gains_summary(ddpg)},
+                "terminated": ddpg.terminated,
+                "failure": ddpg.failure,
+            },
+            "best_fixed_pid": {
+                "max_abs_error_m": errors["best_fixed_pid"].tolist(),
+                "signed_max_error_m": signed["best_fixed_pid"].tolist(),
+                "gains": {
+                    "kp": found.kp.tolist(),
+                    "ki": found.ki.tolist(),
+                    "kd": found.kd.tolist(),
+                },
+                "search_runs": len(found.evaluations),
+            },
+        },
+        "reduction_vs_pid": {k: v.tolist() for k, v in reduction.items()},
+        "paper": {
+            "pid_max_error_m": paper["pid"],
+            "ddpg_pid_max_error_m": paper["ddpg_pid"],
+            "reduction_ddpg_pid": paper_red.tolist(),
+        },
+        "bars": bars,
+        "ddpg_beats_best_fixed": {
+            "per_cylinder": beats.tolist(),
+            "all_cylinders": bool(np.all(beats)),
+            "worst_cylinder": bool(red_d.min() > reduction["best_fixed_pid"].min()),
+        },
+        "wall_s": wall,
+    }
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+    (args.out / "search.json").write_text(json.dumps(found.evaluations, indent=1))
+
+    log = args.training_log or policy.parent / "progress.csv"
+    figures = write_figures(args.out, args.case, runs, motion_start, log)
+    (args.out / "report.md").write_text(report_markdown(summary, figures, log))
+    print((args.out / "report.md").read_text())
+    return 0
+
+
+def _table_row(label: str, values, fmt: str) -> str:
+    return f"| {label} | " + " | ".join(fmt.format(v) for v in values) + " |"
+
+
+def report_markdown(summary: dict[str, Any], figures: list[str], log: Path) -> str:
+    case = summary["case"]
+    c = summary["controllers"]
+    red = summary["reduction_vs_pid"]
+    paper = summary["paper"]
+    head = "| | cyl 1 | cyl 2 | cyl 3 | cyl 4 | cyl 5 | cyl 6 |\n|---|---|---|---|---|---|---|"
+    mm = "{:+.3f}"
+    lines = [
+        f"# Case {case}: PID vs DDPG-PID vs best fixed gains",
+        "",
+        f"Metric: {summary['metric']}. Policy: `{summary['policy']}`.",
+        "",
+        "## Signed maximum error per cylinder (mm)",
+        "",
+        head,
+        _table_row("PID (8000, 0.1, 0.1)", 1e3 * np.array(c["pid"]["signed_max_error_m"]), mm),
+        _table_row("DDPG-PID", 1e3 * np.array(c["ddpg_pid"]["signed_max_error_m"]), mm),
+        _table_row(
+            "best fixed gains", 1e3 * np.array(c["best_fixed_pid"]["signed_max_error_m"]), mm
+        ),
+        _table_row("paper: PID", 1e3 * np.array(paper["pid_max_error_m"]), mm),
+        _table_row("paper: DDPG-PID", 1e3 * np.array(paper["ddpg_pid_max_error_m"]), mm),
+        "",
+        "## Reduction of the maximum error against PID (8000, 0.1, 0.1)",
+        "",
+        head,
+        _table_row("DDPG-PID", 100 * np.array(red["ddpg_pid"]), "{:.1f} %"),
+        _table_row("best fixed gains", 100 * np.array(red["best_fixed_pid"]), "{:.1f} %"),
+        _table_row("paper: DDPG-PID", 100 * np.array(paper["reduction_ddpg_pid"]), "{:.1f} %"),
+        "",
+        "## Gains",
+        "",
+        "Best fixed gains (per cylinder), found by "
+        f"{c['best_fixed_pid']['search_runs']} runs of the search in `rl/search.py`:",
+        "",
+        head,
+        _table_row("kp (mA/m)", c["best_fixed_pid"]["gains"]["kp"], "{:.0f}"),
+        _table_row("ki (mA/(m s))", c["best_fixed_pid"]["gains"]["ki"], "{:.1f}"),
+        _table_row("kd (mA s/m)", c["best_fixed_pid"]["gains"]["kd"], "{:.1f}"),
+        "",
+        "DDPG-PID schedule over the run (min .. max):",
+        "",
+        head,
+    ]
+    g = c["ddpg_pid"]["gains"]
+    for name, unit in (("kp", "mA/m"), ("ki", "mA/(m s)"), ("kd", "mA s/m")):
+        lines.append(
+            f"| {name} ({unit}) | "
+            + " | ".join(
+                f"{lo:.0f} .. {hi:.0f}"
+                for lo, hi in zip(g[name]["min"], g[name]["max"], strict=True)
+            )
+            + " |"
+        )
+    bars = summary["bars"]
+    verdict = [
+        "",
+        "## Verdict",
+        "",
+        f"- Every cylinder reduced by at least 20 %: **{'yes' if bars['every_cylinder_at_least_20pct'] else 'no'}**"
+        f" (smallest: {100 * min(red['ddpg_pid']):.1f} %).",
+    ]
+    if "some_cylinder_at_least_40pct" in bars:
+        verdict.append(
+            f"- Some cylinder reduced by at least 40 % (case 2): "
+            f"**{'yes' if bars['some_cylinder_at_least_40pct'] else 'no'}** "
+            f"(largest: {100 * max(red['ddpg_pid']):.1f} %)."
+        )
+    b = summary["ddpg_beats_best_fixed"]
+    n_beat = sum(b["per_cylinder"])
+    verdict.append(
+        f"- DDPG-PID beats the best fixed gains on {n_beat} of 6 cylinders; on the worst "
+        f"cylinder it {'beats' if b['worst_cylinder'] else 'does not beat'} them "
+        f"({100 * min(red['ddpg_pid']):.1f} % vs {100 * min(red['best_fixed_pid']):.1f} %)."
+    )
+    if c["ddpg_pid"]["failure"]:
+        verdict.append(f"- The DDPG-PID run ended early: {c['ddpg_pid']['failure']}")
+    lines += verdict + ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
+    if not log.exists():
+        lines.append(f"\n(No training log at `{log}`: no reward curve.)")
+    return "\n".join(lines) + "\n"
+
+
+def write_figures(out: Path, case: int, runs: dict, motion_start: float, log: Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = []
+    labels = {"pid": "PID (8000, 0.1, 0.1)", "ddpg_pid": "DDPG-PID", "best_fixed_pid": "best fixed"}
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    for i, ax in enumerate(axes.flat):
+        for k, ro in runs.items():
+            ax.plot(ro.t_s, 1e3 * ro.error_m[:, i], label=labels[k], lw=0.9)
+        ax.axvline(motion_start, color="0.6", lw=0.6, ls=":")
+        ax.set_title(f"cylinder {i + 1}")
+        ax.set_ylabel("error (mm)")
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(f"Case {case}: position errors")
+    fig.tight_layout()
+    fig.savefig(out / "errors.png", dpi=110)
+    plt.close(fig)
+    names.append("errors.png")
+
+    names.append(plot_gains(runs["ddpg_pid"], out / "gains.png", f"Case {case}: DDPG-PID gains"))
+
+    red_d = 1 - runs["ddpg_pid"].max_abs_error_m(motion_start) / runs["pid"].max_abs_error_m(
+        motion_start
+    )
+    red_b = 1 - runs["best_fixed_pid"].max_abs_error_m(motion_start) / runs["pid"].max_abs_error_m(
+        motion_start
+    )
+    paper = PAPER[case]
+    red_p = 1 - np.abs(paper["ddpg_pid"]) / np.abs(paper["pid"])
+    fig, ax = plt.subplots(figsize=(8, 4))
+    x = np.arange(1, 7)
+    ax.bar(x - 0.27, 100 * red_d, 0.27, label="DDPG-PID")
+    ax.bar(x, 100 * red_b, 0.27, label="best fixed")
+    ax.bar(x + 0.27, 100 * red_p, 0.27, label="paper DDPG-PID")
+    ax.axhline(20, color="k", lw=0.7, ls="--")
+    if case == 2:
+        ax.axhline(40, color="k", lw=0.7, ls=":")
+    ax.set_xlabel("cylinder")
+    ax.set_ylabel("reduction of max |e| vs PID (%)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "reductions.png", dpi=110)
+    plt.close(fig)
+    names.append("reductions.png")
+
+    if log.exists():
+        names.append(plot_reward_curve(log, out / "reward_curve.png", f"Case {case}: training"))
+    return names
+
+
+def plot_gains(ro, path: Path, title: str) -> str:
+    """The gains over time, one panel per gain, six cylinders each (the paper's Figs. 9, 12)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for ax, name, unit in zip(
+        axes, ("kp", "ki", "kd"), ("mA/m", "mA/(m s)", "mA s/m"), strict=True
+    ):
+        g = getattr(ro, name)
+        for i in range(6):
+            ax.plot(ro.t_s, g[:, i], lw=0.9, label=f"cyl {i + 1}")
+        ax.set_ylabel(f"{name} ({unit})")
+    axes[0].legend(ncol=6, fontsize=7)
+    axes[-1].set_xlabel("t (s)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+def plot_reward_curve(log: Path, path: Path, title: str, window: int = 5) -> str:
+    """Episode reward and its running average against the episode (the paper's Fig. 13)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    with log.open() as f:
+        rows = list(csv.DictReader(f))
+    ep = np.array([int(r["episode"]) for r in rows])
+    ret = np.array([float(r["return"]) for r in rows])
+    avg = np.array([ret[max(0, i - window + 1) : i + 1].mean() for i in range(len(ret))])
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(ep, ret, lw=0.8, label="episode reward")
+    ax.plot(ep, avg, lw=1.5, label=f"average reward ({window} episodes)")
+    ax.set_xlabel("episode")
+    ax.set_ylabel("reward")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path.name
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

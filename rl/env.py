@@ -1,0 +1,410 @@
+"""``StewartPID-v0``: an agent schedules the gains of the six cylinders' PID controllers.
+
+The env owns a :class:`stewart_pin.simulator.Simulator` (the coupled hydraulic plant under
+six PID loops, calibrated by the simulator layer and not re-tuned here) and defines only
+what the task adds: observation, action scaling, reward and termination.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from stewart_pin.pid import PAPER_GAINS
+from stewart_pin.trajectories import Trajectory, paper_case
+
+ENV_ID = "StewartPID-v0"
+AGENT_STEP_S = 0.02
+"""Agent sample time (Table 2: 0.02 s)."""
+
+
+@dataclass(frozen=True)
+class GainBox:
+    """The box the 18 normalised actions map onto (Section 4.1 of the paper)."""
+
+    kp: tuple[float, float] = (5000.0, 11000.0)
+    """Proportional gain range, mA/m."""
+    ki: tuple[float, float] = (0.0, 800.0)
+    """Integral gain range, mA/(m s)."""
+    kd: tuple[float, float] = (0.0, 400.0)
+    """Derivative gain range, mA s/m."""
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            lo, hi = getattr(self, name)
+            if not (0.0 <= lo < hi and np.isfinite(hi)):
+                raise ValueError(f"GainBox.{name} = {(lo, hi)} must satisfy 0 <= low < high < inf")
+
+    @property
+    def low(self) -> np.ndarray:
+        """(18,) lower bounds in action order kp1..6, ki1..6, kd1..6."""
+        return np.repeat([self.kp[0], self.ki[0], self.kd[0]], 6)
+
+    @property
+    def high(self) -> np.ndarray:
+        return np.repeat([self.kp[1], self.ki[1], self.kd[1]], 6)
+
+
+def gains_from_action(
+    action: np.ndarray, box: GainBox
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The one place normalised actions become gains: a in [-1, 1]^18 -> (kp, ki, kd), (6,) each.
+
+    Affine per component: g = low + (a + 1) / 2 * (high - low); order kp1..6, ki1..6, kd1..6.
+    Raises ValueError for a wrong shape, a non-finite value or a value outside [-1, 1].
+    """
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (18,):
+        raise ValueError(f"action must have shape (18,), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be finite, got {a}")
+    worst = float(np.max(np.abs(a)))
+    if worst > 1.0 + 1e-6:
+        raise ValueError(f"action components must lie in [-1, 1]; max |a| = {worst:.6g}")
+    a = np.clip(a, -1.0, 1.0)  # only float32 rounding beyond 1 reaches here
+    g = box.low + (a + 1.0) / 2.0 * (box.high - box.low)
+    return g[:6], g[6:12], g[12:]
+
+
+def action_from_gains(kp, ki, kd, box: GainBox) -> np.ndarray:
+    """Inverse of :func:`gains_from_action` (gains broadcast to (6,)); ValueError outside the box."""
+    g = np.concatenate([np.broadcast_to(np.asarray(v, float), (6,)) for v in (kp, ki, kd)])
+    if np.any(g < box.low - 1e-9) or np.any(g > box.high + 1e-9):
+        raise ValueError(
+            f"gains {g.tolist()} lie outside the box [{box.low.tolist()}, {box.high.tolist()}]"
+        )
+    return np.clip(2.0 * (g - box.low) / (box.high - box.low) - 1.0, -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Coefficients and thresholds of the paper's reward (Section 3, Eq. 18), all configurable.
+
+    Reading of the printed formula (its signs and inequality signs were lost, see
+    :class:`StewartPIDEnv`): each thresholded term is ``k * (threshold - x)`` with
+    ``k = k_below`` where ``x <= threshold`` (a reward) and ``k = k_above`` beyond it (a
+    penalty), so it is continuous and never rises with the error.
+    """
+
+    k_e_below: float = 5e5
+    """Position-error weight where e_i^2 <= e_threshold_m2 (paper: 5e5)."""
+    k_e_above: float = 2e5
+    """Position-error weight where e_i^2 > e_threshold_m2 (paper: 2e5)."""
+    e_threshold_m2: float = 8e-6
+    """Threshold on e_i^2, m^2 (paper: 8e-6, i.e. |e_i| = 2.83 mm)."""
+    k_emax: float = 1e5
+    """Weight of the maximum squared error penalty (paper: 1e5)."""
+    k_cp_below: float = 2e5
+    """Coupling weight where |e_m e_n| <= cp_threshold_m2 (paper: 2e5)."""
+    k_cp_above: float = 2e5
+    """Coupling weight where |e_m e_n| > cp_threshold_m2 (paper: 2e5)."""
+    cp_threshold_m2: float = 8e-6
+    """Threshold on |e_m e_n|, m^2 (paper: 8e-6)."""
+    k_t: float = 100.0
+    """Over-travel penalty when isDone fires (paper: 100)."""
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if not (value >= 0 and np.isfinite(value)):
+                raise ValueError(f"RewardConfig.{name} = {value!r} must be finite and >= 0")
+
+
+_PAIRS = np.triu_indices(6, k=1)  # the 15 pairs m < n
+
+
+def thresholded(x: np.ndarray, threshold: float, k_below: float, k_above: float) -> np.ndarray:
+    """k * (threshold - x), k = k_below where x <= threshold else k_above."""
+    return np.where(x <= threshold, k_below, k_above) * (threshold - x)
+
+
+def reward_terms(error_m: np.ndarray, done: bool, cfg: RewardConfig) -> dict[str, float]:
+    """The four reward terms for six position errors (m); their sum is the step reward."""
+    e2 = np.asarray(error_m, dtype=float) ** 2
+    coupling = np.abs(error_m[_PAIRS[0]] * error_m[_PAIRS[1]])
+    return {
+        "position": float(
+            np.sum(thresholded(e2, cfg.e_threshold_m2, cfg.k_e_below, cfg.k_e_above))
+        ),
+        "max_error": float(-cfg.k_emax * np.max(e2)),
+        "coupling": float(
+            np.sum(thresholded(coupling, cfg.cp_threshold_m2, cfg.k_cp_below, cfg.k_cp_above))
+        ),
+        "over_travel": float(-cfg.k_t * float(done)),
+    }
+
+
+@dataclass(frozen=True)
+class ObservationScales:
+    """Normalisation of the 24 observations: o = (raw - offset) / scale, then clipped."""
+
+    delta_l_offset_m: float = 0.15
+    """Subtracted from the piston displacements: mid stroke, m."""
+    delta_l_scale_m: float = 0.15
+    """Half the stroke, m: displacements in [0, 0.3] map to [-1, 1]."""
+    error_scale_m: float = 0.005
+    """Errors of 5 mm (the paper's case-2 PID peak) map to 1."""
+    integral_scale_ms: float = 0.005
+    """Error integrals of 5 mm s map to 1."""
+    current_scale_ma: float = 40.0
+    """The valve's rated current: currents map to [-1, 1]."""
+    clip: float = 10.0
+    """Normalised observations are clipped to [-clip, clip] (the observation box)."""
+
+    def __post_init__(self) -> None:
+        for name, value in asdict(self).items():
+            if name != "delta_l_offset_m" and not value > 0:
+                raise ValueError(f"ObservationScales.{name} = {value!r} must be > 0")
+
+
+class StewartPIDEnv(gym.Env):
+    """Gain scheduling of six PID position loops on an electro-hydraulic Stewart platform.
+
+    ## Description
+    Kong et al. (2025) let a DDPG agent set, every 0.02 s, the proportional, integral and
+    derivative gains of the six cylinders' PID controllers while the platform tracks a
+    pose trajectory (the paper's two cases: a rise to mid stroke, then the same sinusoid
+    on all six pose inputs from t = 5 s). The plant is the project's coupled simulator
+    (Pinocchio closed-chain dynamics, valve-controlled cylinders); the PID loops run
+    inside it, sampled at the simulator's PID period, with the gains held over each
+    agent step.
+
+    ## Action Space
+    ``Box(-1, 1, (18,), float32)``: normalised gains in the order kp1..kp6, ki1..ki6,
+    kd1..kd6, mapped affinely (:func:`gains_from_action`, the only place) onto
+    kp in [5000, 11000] mA/m, ki in [0, 800] mA/(m s), kd in [0, 400] mA s/m
+    (``gain_box``). Actions outside [-1, 1] raise ValueError; they are not clipped.
+
+    ## Observation Space
+    ``Box(-clip, clip, (24,), float32)``, the paper's 24 values normalised by
+    ``obs_scales`` (defaults in brackets):
+
+    ========  =====================================  ================================
+    index     quantity (unit)                        normalisation
+    ========  =====================================  ================================
+    0-5       piston displacements ΔL_i (m)          (ΔL - 0.15) / 0.15
+    6-11      errors e_i = ΔL_ref,i - ΔL_i (m)        e / 0.005
+    12-17     error integrals of the PID (m s)       ∫e / 0.005
+    18-23     valve currents (mA)                    I / 40
+    ========  =====================================  ================================
+
+    ## Rewards
+    Per step, with the errors e_i (m) after the step (the paper's Eq. 18, terms in
+    ``info`` as ``reward/<term>``)::
+
+        position    = sum_i  k_e(e_i^2)    * (8e-6 - e_i^2),  k_e  = 5e5 if e_i^2 <= 8e-6 else 2e5
+        max_error   = -1e5 * max_i e_i^2
+        coupling    = sum_{m<n} k_cp * (8e-6 - |e_m e_n|),    k_cp = 2e5 both sides
+        over_travel = -100 * isDone
+
+    Reading (REFERENCE.md): the paper's formula lost its signs and inequality signs; its
+    text says each thresholded term rewards below its threshold and penalises above it,
+    and larger errors must never raise the reward. Writing each thresholded term as
+    ``k * (threshold - x)`` satisfies both, keeps every printed coefficient, and is
+    continuous at the threshold. Under it a step with all errors at zero earns
+    6 * 4 + 15 * 1.6 = 48, so a 1000-step episode is bounded by 48 000, consistent with
+    the paper's converged episode reward of about 40 000. ``max(e_i^2)`` is read as the
+    maximum over the six cylinders at the step (the Σ over i printed before it would
+    otherwise count the same maximum six times). All coefficients and thresholds are
+    fields of :class:`RewardConfig` (``reward``).
+
+    ## Starting State
+    ``reset`` restarts the simulator at the trajectory's start (all ΔL = 0 at t = 0 for
+    the paper's cases, at rest under load). With ``agent_start_s > 0`` the simulator is
+    first run to that time under ``warmup_gains`` (the paper's PID by default) and the
+    agent's episode starts there; that warm-up is computed once per env and copied. The
+    plant is deterministic: the seed only seeds ``np_random`` (unused by the dynamics),
+    so the same seed (or any seed) gives the same episode for the same actions.
+
+    ## Episode End
+    Termination (the paper's isDone): any ΔL_i < 0 or ΔL_i > 0.3 m (``stroke_limits_m``)
+    by more than ``stroke_tolerance_m`` (0.1 mm). The tolerance is needed because the
+    paper's episode starts on the limit (all ΔL = 0): under load the cylinders settle by
+    a few nanometres before the valves open, and a strict test would end every episode at
+    its first step; 0.1 mm still catches any real over-travel. Termination happens
+    also on a :class:`~stewart_pin.simulator.SimulationError` raised inside ``step``
+    (``info["failure"]`` holds its message, the step earns the over-travel penalty, and
+    the observation is the last valid one). Truncation: at the end of the trajectory,
+    and by the ``TimeLimit`` set at registration (``max_episode_steps``, 1000 steps =
+    20 s by default; pass ``max_episode_steps`` to ``gymnasium.make`` to change it).
+
+    ## Arguments
+    ``gymnasium.make("StewartPID-v0", **kwargs)`` with
+
+    * ``case`` (int, 1): the paper's case 1 (low) or 2 (high); ignored if ``trajectory``.
+    * ``trajectory`` (Trajectory | None): any reference trajectory.
+    * ``duration_s`` (float | None): length of the paper case's trajectory, s (None: 20 s).
+    * ``agent_start_s`` (float, 0): time from which the agent sets the gains, s.
+    * ``warmup_gains`` (tuple, paper PID): (kp, ki, kd) used before ``agent_start_s``.
+    * ``gain_box`` (GainBox | dict): action box. ``reward`` (RewardConfig | dict).
+    * ``obs_scales`` (ObservationScales | dict). ``stroke_limits_m`` ((0.0, 0.3)),
+      ``stroke_tolerance_m`` (1e-4).
+    * ``simulator_kwargs`` (dict): passed to the Simulator (``actuator``, ``geometry``,
+      ``inertia``, ``config``: the plant as calibrated by the simulator layer by default).
+    * ``record`` (bool, False): keep the whole run in the simulator (``env.simulator.recording()``).
+    """
+
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        case: int = 1,
+        trajectory: Trajectory | None = None,
+        duration_s: float | None = None,
+        agent_start_s: float = 0.0,
+        warmup_gains: tuple[float, float, float] = (
+            float(PAPER_GAINS.kp[0]),
+            float(PAPER_GAINS.ki[0]),
+            float(PAPER_GAINS.kd[0]),
+        ),
+        gain_box: GainBox | dict | None = None,
+        reward: RewardConfig | dict | None = None,
+        obs_scales: ObservationScales | dict | None = None,
+        stroke_limits_m: tuple[float, float] = (0.0, 0.3),
+        stroke_tolerance_m: float = 1e-4,
+        simulator_kwargs: dict[str, Any] | None = None,
+        record: bool = False,
+    ) -> None:
+        super().__init__()
+        if trajectory is None:
+            trajectory = paper_case(case) if duration_s is None else paper_case(case, duration_s)
+        self.trajectory = trajectory
+        self.case = case
+        self.gain_box = gain_box if isinstance(gain_box, GainBox) else GainBox(**(gain_box or {}))
+        self.reward_config = (
+            reward if isinstance(reward, RewardConfig) else RewardConfig(**(reward or {}))
+        )
+        self.obs_scales = (
+            obs_scales
+            if isinstance(obs_scales, ObservationScales)
+            else ObservationScales(**(obs_scales or {}))
+        )
+        lo, hi = stroke_limits_m
+        if not lo < hi:
+            raise ValueError(f"stroke_limits_m = {stroke_limits_m} must be increasing")
+        self.stroke_limits_m = (float(lo), float(hi))
+        if not 0.0 <= stroke_tolerance_m < (hi - lo) / 2:
+            raise ValueError(
+                f"stroke_tolerance_m = {stroke_tolerance_m} must lie in [0, {(hi - lo) / 2})"
+            )
+        self.stroke_tolerance_m = float(stroke_tolerance_m)
+        if not 0.0 <= agent_start_s < trajectory.duration_s:
+            raise ValueError(
+                f"agent_start_s = {agent_start_s} must lie in [0, duration {trajectory.duration_s}) s"
+            )
+        self.agent_start_s = float(agent_start_s)
+        self.warmup_gains = tuple(float(g) for g in warmup_gains)
+        self.simulator_kwargs = dict(simulator_kwargs or {})
+        self.record = bool(record)
+
+        clip = self.obs_scales.clip
+        self.observation_space = gym.spaces.Box(-clip, clip, (24,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (18,), np.float32)
+
+        self._sim = None  # built lazily: constructing the plant is the expensive part
+        self._start = None  # simulator state at agent_start_s, copied at every reset
+        self._last_obs = np.zeros(24, np.float32)
+
+    # ------------------------------------------------------------------ simulator access
+    def _make_simulator(self):
+        from stewart_pin.simulator import Simulator
+
+        return Simulator(self.trajectory, record=self.record, **self.simulator_kwargs)
+
+    def _starting_simulator(self):
+        if self._start is None:
+            sim = self._make_simulator()
+            sim.reset()
+            kp, ki, kd = (np.full(6, g) for g in self.warmup_gains)
+            while sim.t_s < self.agent_start_s - 1e-9:
+                sim.step(kp, ki, kd)
+            self._start = sim
+        # the Pinocchio model is read-only here: share it, copy the states
+        return copy.deepcopy(self._start, {id(self._start.model): self._start.model})
+
+    def _observation(self) -> np.ndarray:
+        s, sim = self.obs_scales, self._sim
+        raw = np.concatenate(
+            [
+                (sim.delta_l_m - s.delta_l_offset_m) / s.delta_l_scale_m,
+                sim.error_m / s.error_scale_m,
+                sim.error_integral_ms / s.integral_scale_ms,
+                sim.current_ma / s.current_scale_ma,
+            ]
+        )
+        return np.clip(raw, -s.clip, s.clip).astype(np.float32)
+
+    def _outside(self, delta_l_m: np.ndarray) -> np.ndarray:
+        lo, hi = self.stroke_limits_m
+        tol = self.stroke_tolerance_m
+        return (delta_l_m < lo - tol) | (delta_l_m > hi + tol)
+
+    # ------------------------------------------------------------------ Gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._sim = self._starting_simulator()
+        self._last_obs = self._observation()
+        return self._last_obs.copy(), self._info({})
+
+    def step(self, action):
+        if self._sim is None:
+            raise RuntimeError("call reset() before step()")
+        from stewart_pin.simulator import SimulationError
+
+        kp, ki, kd = gains_from_action(action, self.gain_box)
+        sim = self._sim
+        failure = None
+        try:
+            sim.step(kp, ki, kd)
+        except SimulationError as exc:
+            failure = str(exc)
+        if failure is None:
+            done = bool(np.any(self._outside(sim.delta_l_m)))
+            terms = reward_terms(sim.error_m, done, self.reward_config)
+            self._last_obs = self._observation()
+        else:
+            done = True
+            terms = {
+                "position": 0.0,
+                "max_error": 0.0,
+                "coupling": 0.0,
+                "over_travel": -self.reward_config.k_t,
+            }
+        reward = float(sum(terms.values()))
+        truncated = (not done) and sim.t_s >= self.trajectory.duration_s - 1e-9
+        info = self._info(terms, kp, ki, kd)
+        if failure is not None:
+            info["failure"] = failure
+        elif done:
+            lo, hi = self.stroke_limits_m
+            info["failure"] = (
+                f"stroke limit [{lo}, {hi}] m left at t = {sim.t_s:.2f} s: "
+                + ", ".join(
+                    f"cylinder {i + 1} at {d * 1e3:.3f} mm"
+                    for i, d in enumerate(sim.delta_l_m)
+                    if self._outside(sim.delta_l_m)[i]
+                )
+            )
+        return self._last_obs.copy(), reward, done, truncated, info
+
+    def _info(self, terms: dict[str, float], kp=None, ki=None, kd=None) -> dict[str, Any]:
+        sim = self._sim
+        info: dict[str, Any] = {f"reward/{k}": v for k, v in terms.items()}
+        info.update(
+            t_s=float(sim.t_s),
+            delta_l_m=np.array(sim.delta_l_m, dtype=float),
+            reference_delta_l_m=np.array(sim.reference_delta_l_m, dtype=float),
+            error_m=np.array(sim.error_m, dtype=float),
+            current_ma=np.array(sim.current_ma, dtype=float),
+        )
+        if kp is not None:
+            info.update(kp=kp, ki=ki, kd=kd)
+        return info
+
+    @property
+    def simulator(self):
+        """The running simulator (for recordings after an episode)."""
+        return self._sim

@@ -1,0 +1,136 @@
+"""The honest baseline: the best fixed PID gains inside the agent's gain box, found by search.
+
+Objective (lower is better): the worst ratio over the six cylinders of the maximum
+absolute error (over the sinusoidal phase, t >= motion start) to that of the paper's PID
+(8000, 0.1, 0.1) -- i.e. maximise the smallest per-cylinder reduction, the quantity the
+bars are about. A run that fails or leaves the stroke scores +inf.
+
+Search, in three stages, every candidate a full deterministic run of the env:
+
+1. uniform gains on all six cylinders: kp on a grid of ``kp_points`` over the box with
+   the paper's ki = kd = 0.1;
+2. at the best kp, uniform (ki, kd) on the grid ``ki_grid`` x ``kd_grid``;
+3. per-cylinder coordinate descent on kp, ki and kd (each gain of each cylinder in turn
+   moved by +-step, steps halved when no move helps) until ``refine_evaluations`` runs
+   are spent.
+
+All evaluated candidates are returned with their scores, so the report can show how
+flat or sharp the optimum is.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rl.env import StewartPIDEnv
+from rl.rollout import fixed_gains_rollout
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Budget and grids of :func:`best_fixed_gains`."""
+
+    kp_points: int = 7
+    """Stage 1: kp grid points over the box (5000 ... 11000 in steps of 1000 for 7)."""
+    ki_grid: tuple[float, ...] = (0.1, 200.0, 800.0)
+    """Stage 2: uniform ki values (mA/(m s))."""
+    kd_grid: tuple[float, ...] = (0.1, 25.0, 100.0)
+    """Stage 2: uniform kd values (mA s/m)."""
+    refine_evaluations: int = 24
+    """Stage 3: budget of per-cylinder coordinate-descent runs (0: skip)."""
+    initial_steps: tuple[float, float, float] = (500.0, 200.0, 25.0)
+    """Stage 3: first steps of kp, ki, kd."""
+
+
+@dataclass
+class SearchResult:
+    kp: np.ndarray
+    ki: np.ndarray
+    kd: np.ndarray
+    score: float
+    max_abs_error_m: np.ndarray
+    evaluations: list[dict] = field(default_factory=list)
+
+
+def best_fixed_gains(
+    env: StewartPIDEnv,
+    baseline_max_abs_error_m: np.ndarray,
+    config: SearchConfig | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> SearchResult:
+    """Search fixed per-cylinder gains in ``env.gain_box`` (see the module docstring)."""
+    config = config or SearchConfig()
+    box = env.gain_box
+    motion_start = env.trajectory.motion_start_s
+    base = np.asarray(baseline_max_abs_error_m, dtype=float)
+    evaluations: list[dict] = []
+    cache: dict[tuple, tuple[float, np.ndarray]] = {}
+
+    def score(kp, ki, kd) -> float:
+        kp, ki, kd = (np.broadcast_to(np.asarray(g, float), (6,)).copy() for g in (kp, ki, kd))
+        key = tuple(np.round(np.concatenate([kp, ki, kd]), 6))
+        if key in cache:
+            return cache[key][0]
+        ro = fixed_gains_rollout(env, kp, ki, kd)
+        if ro.terminated:
+            err, value = np.full(6, np.inf), np.inf
+        else:
+            err = ro.max_abs_error_m(motion_start)
+            value = float(np.max(err / base))
+        cache[key] = (value, err)
+        evaluations.append(
+            {
+                "kp": kp.tolist(),
+                "ki": ki.tolist(),
+                "kd": kd.tolist(),
+                "score": value,
+                "max_abs_error_m": err.tolist(),
+            }
+        )
+        if progress is not None:
+            progress(f"search {len(evaluations)}: worst ratio {value:.4f}")
+        return value
+
+    # stage 1: uniform kp
+    kps = np.linspace(box.kp[0], box.kp[1], config.kp_points)
+    scores = [score(kp, 0.1, 0.1) for kp in kps]
+    kp = np.full(6, kps[int(np.argmin(scores))])
+    # stage 2: uniform ki, kd at that kp
+    best = (min(scores), 0.1, 0.1)
+    for ki in config.ki_grid:
+        for kd in config.kd_grid:
+            s = score(kp, ki, kd)
+            if s < best[0]:
+                best = (s, ki, kd)
+    gains = np.stack([kp, np.full(6, best[1]), np.full(6, best[2])])  # (3, 6)
+    current = best[0]
+    # stage 3: per-cylinder coordinate descent
+    steps = np.array(config.initial_steps, dtype=float)
+    lows = np.array([box.kp[0], box.ki[0], box.kd[0]])
+    highs = np.array([box.kp[1], box.ki[1], box.kd[1]])
+    spent = 0
+    while spent < config.refine_evaluations:
+        improved = False
+        for g in range(3):
+            for cyl in range(6):
+                for sign in (1.0, -1.0):
+                    if spent >= config.refine_evaluations:
+                        break
+                    trial = gains.copy()
+                    trial[g, cyl] = np.clip(trial[g, cyl] + sign * steps[g], lows[g], highs[g])
+                    if trial[g, cyl] == gains[g, cyl]:
+                        continue
+                    spent += 1
+                    s = score(*trial)
+                    if s < current:
+                        gains, current, improved = trial, s, True
+                        break
+        if not improved:
+            steps /= 2.0
+            if np.all(steps < np.array([50.0, 10.0, 1.0])):
+                break
+    value, err = cache[tuple(np.round(gains.ravel(), 6))]
+    return SearchResult(gains[0], gains[1], gains[2], value, err, evaluations)

@@ -1,0 +1,343 @@
+"""``stewart-pin train``: train the DDPG-PID agent on one of the paper's cases.
+
+A run directory holds everything about a run::
+
+    config.json      the full configuration (this command's Args, DDPG and env settings)
+    progress.csv     one row per episode (return, length, reward terms, errors, timings)
+    eval.csv         deterministic evaluations every --eval-every episodes
+    tb/              TensorBoard event files (tensorboard --logdir RUN_DIR/tb)
+    checkpoint.pt    the whole learner (networks, optimisers, replay, noise, RNGs), atomic
+    policy.pt        the actor alone, for ``evaluate`` and ``compare``
+
+Run the same command again to continue: an existing checkpoint in the run directory is
+resumed from the end of the last finished episode (Ctrl-C or a killed process lose at most
+the episode in progress), and continues exactly as an uninterrupted run would.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import shlex
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import tyro
+
+from rl.ddpg import DDPGConfig
+from rl.env import ENV_ID, RewardConfig
+from rl.noise import OUNoiseConfig
+
+
+def fast_ddpg() -> DDPGConfig:
+    """DDPG settings that reach the bars inside this project's 30-minute CPU budget.
+
+    The paper's Table 2 (the ``DDPGConfig`` defaults) trained 1395 episodes for 4-5 h on a
+    GPU. On two shared CPU cores that is out of reach, so the shipped policies were
+    trained with: 256-unit layers and batch 128 (4x cheaper updates), Adam at 1e-3 for
+    both networks (RMSprop at 1e-4 / 5e-5 moves a Q of order 1e3 by 5e-5 per update),
+    rewards scaled by 1e-2 before they reach the critic (``reward_scale``), gamma 0.9
+    (the loop's response to a gain change settles within a few 0.02 s steps), and an OU
+    'variance' of 3 decaying by 2e-4 per step instead of 50 / 1e-4 (sigma 50 is
+    bang-bang exploration for the first ~15 episodes).
+    """
+    return DDPGConfig(
+        hidden_sizes=(256, 256),
+        batch_size=128,
+        optimizer="adam",
+        actor_lr=1e-3,
+        critic_lr=1e-3,
+        gamma=0.9,
+        learning_starts=512,
+        reward_scale=1e-2,
+        noise=OUNoiseConfig(initial_sigma=3.0, decay_rate=2e-4),
+        device="cpu",
+    )
+
+
+@dataclass
+class Args:
+    """Train the DDPG-PID agent (Kong et al. 2025) on StewartPID-v0."""
+
+    case: int = 1
+    """The paper's case: 1 (low amplitude and frequency) or 2 (high)."""
+    run_dir: Path | None = None
+    """Run directory (default runs/case{case}-seed{seed}); an existing checkpoint there is resumed."""
+    episodes: int = 60
+    """Total episodes of the run (a resumed run continues up to this number)."""
+    episode_steps: int = 750
+    """Agent steps per training episode (0.02 s each), the env's TimeLimit."""
+    agent_start_s: float = 5.0
+    """The agent sets the gains from this time; before it the paper's PID runs (the rise)."""
+    duration_s: float = 20.0
+    """Length of the case's trajectory, s (evaluations run to its end)."""
+    seed: int = 0
+    """Seeds the learner (networks, replay sampling, noise) and the env resets."""
+    ddpg: DDPGConfig = field(default_factory=fast_ddpg)
+    """Learner settings (the paper's Table 2 values are DDPGConfig's own defaults)."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward coefficients (the paper's by default)."""
+    eval_every: int = 5
+    """Deterministic evaluation over the whole trajectory every this many episodes (0: never)."""
+    save_replay: bool = True
+    """Keep the replay buffer in the checkpoint (exact resume); off for smaller files."""
+    torch_threads: int = 1
+    """PyTorch intra-op threads (the CPU is shared)."""
+    policy_out: Path | None = None
+    """Also copy policy.pt, config.json and the CSV logs here at the end (shipped policies)."""
+    max_wall_s: float = 0.0
+    """Stop (checkpointed, resumable) after this many seconds of wall time; 0: no limit."""
+    quiet: bool = False
+    """No progress bar."""
+
+
+def env_kwargs(args: Args) -> dict[str, Any]:
+    return {
+        "case": args.case,
+        "duration_s": args.duration_s,
+        "agent_start_s": args.agent_start_s,
+        "reward": dataclasses.asdict(args.reward),
+    }
+
+
+def make_env(args: Args, evaluation: bool = False):
+    """The training env (TimeLimit of ``episode_steps``) or the evaluation env (whole trajectory)."""
+    import gymnasium as gym
+
+    import rl  # noqa: F401  (registers the env)
+    from rl.env import StewartPIDEnv
+
+    if evaluation:
+        return StewartPIDEnv(**env_kwargs(args))
+    return gym.make(ENV_ID, max_episode_steps=args.episode_steps, **env_kwargs(args))
+
+
+def args_to_dict(args: Args) -> dict[str, Any]:
+    d = dataclasses.asdict(args)
+    d["ddpg"] = args.ddpg.to_dict()
+    for k in ("run_dir", "policy_out"):
+        d[k] = None if d[k] is None else str(d[k])
+    return d
+
+
+PROGRESS_FIELDS = [
+    "episode",
+    "global_step",
+    "updates",
+    "return",
+    "length",
+    "terminated",
+    "failure",
+    "reward_position",
+    "reward_max_error",
+    "reward_coupling",
+    "reward_over_travel",
+    "max_abs_error_mm",
+    "sigma",
+    "loss_critic",
+    "loss_actor",
+    "q_mean",
+    "episode_wall_s",
+    "env_steps_per_s",
+    "updates_per_s",
+    "wall_s",
+]
+EVAL_FIELDS = (
+    ["episode", "wall_s", "return"]
+    + [f"max_abs_error_m_{i + 1}" for i in range(6)]
+    + [f"reduction_{i + 1}" for i in range(6)]
+    + ["min_reduction"]
+)
+
+
+def _csv_rows(path: Path, keep_below_episode: int) -> list[dict[str, str]]:
+    if not path.exists():
+        return []
+    with path.open() as f:
+        return [r for r in csv.DictReader(f) if int(r["episode"]) <= keep_below_episode]
+
+
+def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def main(argv: list[str]) -> int:
+    args = tyro.cli(Args, args=argv)
+    return train(args, command="stewart-pin train " + shlex.join(argv))
+
+
+def train(args: Args, command: str = "") -> int:
+    import torch
+    from tqdm import tqdm
+
+    from rl.checkpoint import load_agent, save_agent, save_policy
+    from rl.ddpg import DDPG, run_episode
+    from rl.rollout import fixed_gains_rollout, rollout
+
+    if args.case not in (1, 2):
+        print(f"stewart-pin train: --case must be 1 or 2, got {args.case}", file=sys.stderr)
+        return 2
+    torch.set_num_threads(max(1, args.torch_threads))
+    run_dir = args.run_dir or Path("runs") / f"case{args.case}-seed{args.seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_path, policy_path = run_dir / "checkpoint.pt", run_dir / "policy.pt"
+    config = {
+        "command": command,
+        "env_id": ENV_ID,
+        "env_kwargs": env_kwargs(args),
+        "args": args_to_dict(args),
+    }
+
+    env = make_env(args)
+    eval_env = make_env(args, evaluation=True)
+    ddpg_config = dataclasses.replace(args.ddpg, seed=args.seed)
+    if ckpt_path.exists():
+        agent, extra = load_agent(ckpt_path, ENV_ID, env.observation_space, env.action_space)
+        wall_offset = float(extra.get("wall_s", 0.0))
+        baseline = np.asarray(extra["baseline_max_abs_error_m"])
+        print(f"resuming {ckpt_path} at episode {agent.episodes} (step {agent.global_step})")
+        if agent.config.to_dict() != ddpg_config.to_dict():
+            print("note: the checkpoint's DDPG settings are kept; those given now are ignored")
+    else:
+        agent = DDPG(env.observation_space, env.action_space, ddpg_config)
+        wall_offset = 0.0
+        baseline = fixed_gains_rollout(eval_env, *eval_env.warmup_gains).max_abs_error_m(
+            eval_env.trajectory.motion_start_s
+        )
+    config["baseline_max_abs_error_m"] = baseline.tolist()
+    (run_dir / "config.json").write_text(json.dumps(config, indent=2))
+
+    progress = _csv_rows(run_dir / "progress.csv", agent.episodes)
+    evals = _csv_rows(run_dir / "eval.csv", agent.episodes)
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(run_dir / "tb"), purge_step=agent.global_step)
+    motion_start = eval_env.trajectory.motion_start_s
+    start = time.perf_counter()
+
+    def wall() -> float:
+        return wall_offset + time.perf_counter() - start
+
+    def evaluate() -> dict[str, Any]:
+        ro = rollout(eval_env, agent.policy)
+        err = ro.max_abs_error_m(motion_start)
+        red = 1.0 - err / baseline
+        row = {"episode": agent.episodes, "wall_s": round(wall(), 2), "return": ro.episode_return}
+        row.update({f"max_abs_error_m_{i + 1}": err[i] for i in range(6)})
+        row.update({f"reduction_{i + 1}": red[i] for i in range(6)})
+        row["min_reduction"] = float(red.min())
+        for i in range(6):
+            writer.add_scalar(f"eval/reduction_{i + 1}", red[i], agent.global_step)
+        writer.add_scalar("eval/min_reduction", red.min(), agent.global_step)
+        writer.add_scalar("eval/return", ro.episode_return, agent.global_step)
+        return row
+
+    bar = tqdm(
+        total=args.episodes,
+        initial=agent.episodes,
+        disable=args.quiet,
+        unit="ep",
+        desc=f"case {args.case}",
+        dynamic_ncols=True,
+    )
+    interrupted = False
+    try:
+        while agent.episodes < args.episodes:
+            if args.max_wall_s and wall() >= args.max_wall_s:
+                print(f"wall-time budget {args.max_wall_s} s reached; resumable")
+                break
+            terms: dict[str, float] = {}
+            errors: list[np.ndarray] = []
+
+            def on_step(info: dict[str, Any], terms=terms, errors=errors) -> None:
+                for k, v in info.items():
+                    if k.startswith("reward/"):
+                        terms[k] = terms.get(k, 0.0) + v
+                if info["t_s"] >= motion_start - 1e-9:
+                    errors.append(np.abs(info["error_m"]))
+
+            t0, u0 = time.perf_counter(), agent.updates
+            result = run_episode(
+                env, agent, seed=args.seed + agent.episodes, learn=True, step_callback=on_step
+            )
+            dt = time.perf_counter() - t0
+            max_err = float(np.max(errors)) if errors else float("nan")
+            row = {
+                "episode": agent.episodes,
+                "global_step": agent.global_step,
+                "updates": agent.updates,
+                "return": result.episode_return,
+                "length": result.length,
+                "terminated": int(result.terminated),
+                "failure": result.last_info.get("failure", "") if result.terminated else "",
+                "reward_position": terms.get("reward/position", 0.0),
+                "reward_max_error": terms.get("reward/max_error", 0.0),
+                "reward_coupling": terms.get("reward/coupling", 0.0),
+                "reward_over_travel": terms.get("reward/over_travel", 0.0),
+                "max_abs_error_mm": 1e3 * max_err,
+                "sigma": agent.noise.sigma,
+                "loss_critic": result.losses.get("loss/critic", ""),
+                "loss_actor": result.losses.get("loss/actor", ""),
+                "q_mean": result.losses.get("q/mean", ""),
+                "episode_wall_s": round(dt, 3),
+                "env_steps_per_s": round(result.length / dt, 2),
+                "updates_per_s": round((agent.updates - u0) / dt, 2),
+                "wall_s": round(wall(), 2),
+            }
+            progress.append(row)
+            step = agent.global_step
+            writer.add_scalar("charts/episode_return", result.episode_return, step)
+            writer.add_scalar("charts/max_abs_error_mm", 1e3 * max_err, step)
+            writer.add_scalar("charts/sigma", agent.noise.sigma, step)
+            for k, v in terms.items():
+                writer.add_scalar(k, v, step)
+            for k, v in result.losses.items():
+                writer.add_scalar(k, v, step)
+            if args.eval_every and (
+                agent.episodes % args.eval_every == 0 or agent.episodes == args.episodes
+            ):
+                evals.append(evaluate())
+                bar.set_postfix_str(
+                    f"R={result.episode_return:.3g} min_red={evals[-1]['min_reduction']:+.1%}"
+                )
+            else:
+                bar.set_postfix_str(f"R={result.episode_return:.3g} |e|max={1e3 * max_err:.2f}mm")
+            bar.update(1)
+            _write_csv(run_dir / "progress.csv", PROGRESS_FIELDS, progress)
+            _write_csv(run_dir / "eval.csv", EVAL_FIELDS, evals)
+            extra = {
+                "wall_s": wall(),
+                "baseline_max_abs_error_m": baseline.tolist(),
+                "env_kwargs": env_kwargs(args),
+            }
+            save_agent(ckpt_path, agent, ENV_ID, include_buffer=args.save_replay, extra=extra)
+            save_policy(policy_path, agent, ENV_ID, extra=extra)
+            writer.flush()
+    except KeyboardInterrupt:
+        interrupted = True
+        print(
+            f"\ninterrupted: {ckpt_path} holds episode {agent.episodes}; run the same "
+            "command to resume",
+            file=sys.stderr,
+        )
+    finally:
+        bar.close()
+        writer.close()
+    if not interrupted and args.policy_out is not None and policy_path.exists():
+        args.policy_out.mkdir(parents=True, exist_ok=True)
+        for name in ("policy.pt", "config.json", "progress.csv", "eval.csv"):
+            shutil.copy2(run_dir / name, args.policy_out / name)
+    return 130 if interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

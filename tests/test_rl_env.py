@@ -1,0 +1,202 @@
+"""StewartPID-v0: Gymnasium conformance, action scaling, reward, termination, failures."""
+
+from __future__ import annotations
+
+import itertools
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import rl  # noqa: F401  (registers StewartPID-v0)
+from rl.env import (
+    ENV_ID,
+    GainBox,
+    RewardConfig,
+    StewartPIDEnv,
+    action_from_gains,
+    gains_from_action,
+    reward_terms,
+)
+from stewart_pin.simulator import SimulatorConfig
+
+
+@pytest.fixture(scope="module")
+def env() -> StewartPIDEnv:
+    return StewartPIDEnv(case=2, agent_start_s=5.0)
+
+
+def test_registered_with_time_limit():
+    spec = gym.spec(ENV_ID)
+    assert spec.max_episode_steps == 1000
+    e = gym.make(ENV_ID, case=1, max_episode_steps=7, agent_start_s=5.0)
+    e.reset(seed=0)
+    steps = 0
+    truncated = terminated = False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, _ = e.step(np.zeros(18, np.float32))
+        steps += 1
+    assert (steps, truncated, terminated) == (7, True, False)
+
+
+def test_check_env(env):
+    check_env(env, skip_render_check=True)
+
+
+def test_action_scaling_at_box_corners():
+    box = GainBox()
+    for signs in itertools.product((-1.0, 1.0), repeat=3):
+        action = np.repeat(signs, 6)
+        kp, ki, kd = gains_from_action(action, box)
+        expect = [
+            (r[0] if s < 0 else r[1]) for s, r in zip(signs, (box.kp, box.ki, box.kd), strict=True)
+        ]
+        np.testing.assert_array_equal(kp, expect[0])
+        np.testing.assert_array_equal(ki, expect[1])
+        np.testing.assert_array_equal(kd, expect[2])
+    kp, ki, kd = gains_from_action(np.zeros(18), box)
+    np.testing.assert_array_equal(
+        np.concatenate([kp, ki, kd]), np.repeat([8000.0, 400.0, 200.0], 6)
+    )
+    # one cylinder's gain at a corner, the others elsewhere: the order is kp1..6, ki1..6, kd1..6
+    a = np.zeros(18)
+    a[2], a[6 + 4], a[12 + 5] = 1.0, -1.0, 1.0
+    kp, ki, kd = gains_from_action(a, box)
+    assert kp[2] == 11000.0 and ki[4] == 0.0 and kd[5] == 400.0 and kp[0] == 8000.0
+
+
+def test_action_inverse_and_bad_actions():
+    box = GainBox()
+    a = action_from_gains(8000.0, 0.1, 0.1, box)
+    kp, ki, kd = gains_from_action(a, box)
+    np.testing.assert_allclose(
+        np.concatenate([kp, ki, kd]), np.repeat([8000.0, 0.1, 0.1], 6), rtol=1e-12
+    )
+    with pytest.raises(ValueError, match=r"\[-1, 1\]"):
+        gains_from_action(np.full(18, 1.5), box)
+    with pytest.raises(ValueError, match="finite"):
+        gains_from_action(np.full(18, np.nan), box)
+    with pytest.raises(ValueError, match="shape"):
+        gains_from_action(np.zeros(17), box)
+    with pytest.raises(ValueError, match="outside the box"):
+        action_from_gains(12000.0, 0.0, 0.0, box)
+
+
+def test_reward_against_hand_computed_values():
+    cfg = RewardConfig()
+    # errors: 1 mm, -2 mm, 3 mm (e^2 = 9e-6 > 8e-6), 0, 0, 0
+    e = np.array([1e-3, -2e-3, 3e-3, 0.0, 0.0, 0.0])
+    # position: 5e5 (8e-6 - 1e-6) + 5e5 (8e-6 - 4e-6) + 2e5 (8e-6 - 9e-6) + 3 * 5e5 * 8e-6
+    position = 3.5 + 2.0 - 0.2 + 12.0
+    max_error = -1e5 * 9e-6
+    # pairs: |e1 e2| = 2e-6, |e1 e3| = 3e-6, |e2 e3| = 6e-6, 12 zero products; all below 8e-6
+    coupling = 2e5 * ((8e-6 - 2e-6) + (8e-6 - 3e-6) + (8e-6 - 6e-6) + 12 * 8e-6)
+    terms = reward_terms(e, done=False, cfg=cfg)
+    assert terms["position"] == pytest.approx(position, rel=1e-12)
+    assert terms["max_error"] == pytest.approx(max_error, rel=1e-12)
+    assert terms["coupling"] == pytest.approx(coupling, rel=1e-12)
+    assert terms["over_travel"] == 0.0
+    assert reward_terms(e, done=True, cfg=cfg)["over_travel"] == -100.0
+    # a coupling product beyond its threshold is penalised: |e_m e_n| = 1.6e-5
+    big = np.array([4e-3, 4e-3, 0, 0, 0, 0])
+    assert reward_terms(big, False, cfg)["coupling"] == pytest.approx(
+        2e5 * (8e-6 - 1.6e-5) + 14 * 2e5 * 8e-6, rel=1e-12
+    )
+    # zero error everywhere: the bound 6 * 4 + 15 * 1.6 = 48 quoted in the docstring
+    assert sum(reward_terms(np.zeros(6), False, cfg).values()) == pytest.approx(48.0, rel=1e-12)
+
+
+def test_reward_never_rises_with_error():
+    cfg = RewardConfig()
+    magnitudes = np.linspace(0.0, 0.01, 401)
+    totals = [sum(reward_terms(np.full(6, m), False, cfg).values()) for m in magnitudes]
+    assert np.all(np.diff(totals) <= 1e-12)
+
+
+def test_step_info_and_reward_match_the_simulator(env):
+    obs, info = env.reset(seed=0)
+    assert info["t_s"] == pytest.approx(5.0)
+    action = action_from_gains(9000.0, 50.0, 5.0, env.gain_box).astype(np.float32)
+    obs, reward, terminated, truncated, info = env.step(action)
+    sim = env.simulator
+    np.testing.assert_allclose(info["kp"], 9000.0)
+    np.testing.assert_allclose(info["ki"], 50.0, rtol=1e-6)
+    np.testing.assert_array_equal(info["error_m"], sim.error_m)
+    terms = reward_terms(sim.error_m, False, env.reward_config)
+    assert reward == pytest.approx(sum(terms.values()), rel=1e-12)
+    for k, v in terms.items():
+        assert info[f"reward/{k}"] == pytest.approx(v, rel=1e-12)
+    # observation layout and normalisation
+    np.testing.assert_allclose(obs[:6], (sim.delta_l_m - 0.15) / 0.15, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(obs[6:12], sim.error_m / 0.005, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(obs[12:18], sim.error_integral_ms / 0.005, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(obs[18:], sim.current_ma / 40.0, rtol=1e-5, atol=1e-6)
+
+
+def test_same_seed_same_episode(env):
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (15, 18)).astype(np.float32)
+    runs = []
+    for _ in range(2):
+        obs, _ = env.reset(seed=3)
+        trace = [obs]
+        for a in actions:
+            obs, reward, *_ = env.step(a)
+            trace += [obs, np.array([reward])]
+        runs.append(np.concatenate(trace))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_termination_at_stroke_limits():
+    # narrowing the upper limit to 0.16 m: case 2's cylinders pass it early in the sinusoid
+    e = StewartPIDEnv(
+        case=2, agent_start_s=5.0, stroke_limits_m=(0.0, 0.16), stroke_tolerance_m=0.0
+    )
+    e.reset(seed=0)
+    pid = action_from_gains(8000.0, 0.1, 0.1, e.gain_box).astype(np.float32)
+    previous = None
+    for _ in range(200):
+        _, reward, terminated, truncated, info = e.step(pid)
+        if terminated:
+            break
+        previous = info["delta_l_m"]
+    assert terminated and not truncated
+    assert np.max(info["delta_l_m"]) > 0.16 >= np.max(previous)
+    assert info["reward/over_travel"] == -100.0
+    assert "stroke limit" in info["failure"]
+
+
+def test_simulation_error_ends_episode_with_reason():
+    # a 20 ms RK4 step on a plant with 80-150 Hz modes diverges: SimulationError inside step
+    coarse = SimulatorConfig(substep_s=0.02, record_period_s=0.02)
+    e = StewartPIDEnv(case=2, simulator_kwargs={"config": coarse})
+    e.reset(seed=0)
+    for _ in range(20):
+        obs, reward, terminated, truncated, info = e.step(np.zeros(18, np.float32))
+        if terminated:
+            break
+    assert terminated
+    assert "simulation failed" in info["failure"]
+    assert reward == -100.0 and np.all(np.isfinite(obs))
+
+
+def test_vector_env():
+    envs = gym.vector.SyncVectorEnv(
+        [lambda: gym.make(ENV_ID, case=1, agent_start_s=5.0, max_episode_steps=5) for _ in range(2)]
+    )
+    obs, _ = envs.reset(seed=[1, 2])
+    assert obs.shape == (2, 24)
+    for _ in range(6):
+        obs, reward, terminated, truncated, info = envs.step(np.zeros((2, 18), np.float32))
+    assert reward.shape == (2,) and np.all(np.isfinite(reward))
+    envs.close()
+
+
+def test_bad_arguments_name_the_value():
+    with pytest.raises(ValueError, match="agent_start_s"):
+        StewartPIDEnv(case=1, agent_start_s=-1.0)
+    with pytest.raises(ValueError, match="k_t"):
+        RewardConfig(k_t=-1.0)
+    with pytest.raises(ValueError, match="GainBox.kp"):
+        GainBox(kp=(11000.0, 5000.0))
