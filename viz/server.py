@@ -146,9 +146,13 @@ class MeshcatServer:
 
     def visualizer(self):
         """A ``meshcat.Visualizer`` connected to this server."""
+        import contextlib
+        import io
+
         import meshcat
 
-        return meshcat.Visualizer(zmq_url=self.zmq_url)
+        with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL; we do
+            return meshcat.Visualizer(zmq_url=self.zmq_url)
 
     def close(self) -> None:
         """Stop the server process."""
