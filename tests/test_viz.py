@@ -345,3 +345,34 @@ def test_live_command_runs_the_simulator(capsys):
     out = capsys.readouterr().out
     assert "meshcat viewer: http://127.0.0.1:" in out
     assert "0.2 s simulated" in out
+
+
+def test_live_with_missing_policy(capsys, tmp_path):
+    code = view_main(
+        ["--live", "--policy", str(tmp_path / "none.pt"), "--port", "0", "--serve-s", "0"]
+    )
+    assert code == 2
+    assert "policy file" in _error_line(capsys)
+
+
+@pytest.mark.slow
+def test_live_with_a_policy_and_a_damaged_policy(capsys, tmp_path):
+    """A policy file written by rl.checkpoint drives the live view through the env; a
+    damaged one is reported."""
+    import gymnasium as gym
+
+    import rl
+    from rl.checkpoint import save_policy
+    from rl.ddpg import DDPG, DDPGConfig
+
+    env = gym.make(rl.ENV_ID, case=1, duration_s=1.0)
+    agent = DDPG(env.observation_space, env.action_space, DDPGConfig(device="cpu"))
+    policy = tmp_path / "policy.pt"
+    save_policy(policy, agent, rl.ENV_ID)
+    argv = ["--live", "--case", "1", "--duration-s", "0.2", "--speed", "10", "--port", "0"]
+    assert view_main([*argv, "--policy", str(policy), "--serve-s", "0"]) == 0
+    assert "0.2 s simulated" in capsys.readouterr().out
+    damaged = tmp_path / "damaged.pt"
+    damaged.write_bytes(policy.read_bytes()[:100])
+    assert view_main([*argv, "--policy", str(damaged), "--serve-s", "0"]) == 2
+    assert "policy file" in _error_line(capsys)

@@ -92,13 +92,13 @@ class _PolicyDriver:
     """A trained policy acting through the Gymnasium env."""
 
     def __init__(self, policy: Path, case: int, duration_s: float | None):
+        if not policy.is_file():
+            raise ViewerError(f"policy file {policy} does not exist")
         import gymnasium as gym
 
         import rl
         from rl.checkpoint import CheckpointError, load_agent
 
-        if not policy.exists():
-            raise ViewerError(f"policy file {policy} does not exist")
         kwargs = {"case": case}
         if duration_s is not None:
             kwargs["duration_s"] = duration_s
