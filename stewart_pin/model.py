@@ -91,9 +91,9 @@ _HOOKE_SINGULAR = 2
 def _closed_form(pose, twist, base_hinges, hooke_frames, leg0, platform_hinges, c_u):
     """Closed-form state of the tree at a platform pose and twist (one compiled kernel).
 
-    Returns ``(status, leg, q, g, a0, tau_f, rot)``: status ``_OK`` or the failure and the
+    Returns ``(status, leg, q, g, v, a0, tau_f, rot)``: status ``_OK`` or the failure and the
     leg (0..5) that caused it; q (25) the configuration; g (24, 6) the velocity map
-    ``v = g · twist``; a0 (24) the bias acceleration ``ġ · twist`` (joint accelerations for
+    ``v = g · twist`` and v itself; a0 (24) the bias acceleration ``ġ · twist`` (joint accelerations for
     ``twist_dot = 0``); tau_f (24) the generalised Hooke-joint friction forces at
     ``v = g · twist``; rot the platform rotation.
 
@@ -164,7 +164,7 @@ def _closed_form(pose, twist, base_hinges, hooke_frames, leg0, platform_hinges, 
             ell += u[k] * u[k]
         ell = np.sqrt(ell)
         if not ell > 1e-9:
-            return _ZERO_LENGTH, i, q, g, a0, tau, rot
+            return _ZERO_LENGTH, i, q, g, a0, a0, tau, rot
         for k in range(3):
             u[k] /= ell
         frame = hooke_frames[i]
@@ -172,7 +172,7 @@ def _closed_form(pose, twist, base_hinges, hooke_frames, leg0, platform_hinges, 
             d[k] = frame[0, k] * u[0] + frame[1, k] * u[1] + frame[2, k] * u[2]
         n = d[1] * d[1] + d[2] * d[2]
         if not n > 1e-12:
-            return _HOOKE_SINGULAR, i, q, g, a0, tau, rot
+            return _HOOKE_SINGULAR, i, q, g, a0, a0, tau, rot
         c = np.sqrt(n)
         q1 = np.arctan2(-d[1], d[2])
         q[3 * i] = q1
@@ -248,13 +248,26 @@ def _closed_form(pose, twist, base_hinges, hooke_frames, leg0, platform_hinges, 
     a0[18] = vl[1] * wl[2] - vl[2] * wl[1]
     a0[19] = vl[2] * wl[0] - vl[0] * wl[2]
     a0[20] = vl[0] * wl[1] - vl[1] * wl[0]
-    return _OK, -1, q, g, a0, tau, rot
+    v = np.zeros(24)
+    for i in range(24):
+        for k in range(6):
+            v[i] += g[i, k] * twist[k]
+    return _OK, -1, q, g, v, a0, tau, rot
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    """[w]× (3, 3) of a 3-vector: ``[w]× r = w × r``."""
-    x, y, z = float(w[0]), float(w[1]), float(w[2])
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+@njit(cache=True)
+def _twist_dot(rot, v, a):
+    """Base-frame (ẗ, ω̇) from the free flyer's local velocity v and its derivative a:
+    ẗ = R (a_lin + ω_l × v_l), ω̇ = R a_ang."""
+    out = np.empty(6)
+    lin = np.empty(3)
+    lin[0] = a[18] + v[22] * v[20] - v[23] * v[19]
+    lin[1] = a[19] + v[23] * v[18] - v[21] * v[20]
+    lin[2] = a[20] + v[21] * v[19] - v[22] * v[18]
+    for j in range(3):
+        out[j] = rot[j, 0] * lin[0] + rot[j, 1] * lin[1] + rot[j, 2] * lin[2]
+        out[3 + j] = rot[j, 0] * a[21] + rot[j, 1] * a[22] + rot[j, 2] * a[23]
+    return out
 
 
 @njit(cache=True)
@@ -420,10 +433,10 @@ class StewartModel:
 
     # ------------------------------------------------------------------ kinematics
     def _state(self, pose, twist=None) -> tuple[np.ndarray, ...]:
-        """(q, g, a0, tau_f, rot, twist) from the compiled closed form; raises on singular poses."""
+        """(q, g, v, a0, tau_f, rot) from the compiled closed form; raises on singular poses."""
         pose = _vector(pose, "pose")
         twist = self._zero6 if twist is None else _vector(twist, "twist")
-        status, leg, q, g, a0, tau, rot = _closed_form(
+        status, leg, q, g, v, a0, tau, rot = _closed_form(
             pose,
             twist,
             self._base_hinges,
@@ -441,7 +454,7 @@ class StewartModel:
                 f"leg {leg + 1} is at its universal joint's singularity (90° from its home "
                 f"direction) at pose {pose}"
             )
-        return q, g, a0, tau, rot, twist
+        return q, g, v, a0, tau, rot
 
     def configuration(self, pose) -> np.ndarray:
         """Configuration q (nq = 25) of the whole tree at a platform pose, closed form.
@@ -457,21 +470,20 @@ class StewartModel:
 
     def velocity(self, pose, twist) -> np.ndarray:
         """Tree velocity v (nv = 24) for a platform twist (base frame), closed form."""
-        g = self._state(pose)[1]
-        return g @ _vector(twist, "twist")
+        return self._state(pose, twist)[2]
 
     def bias_acceleration(self, pose, twist) -> np.ndarray:
         """a₀ (nv): the tree's joint accelerations when ``twist_dot = 0``."""
-        return self._state(pose, twist)[2]
+        return self._state(pose, twist)[3]
 
     def acceleration(self, pose, twist, twist_dot) -> np.ndarray:
         """Tree accelerations a (nv) consistent with the closures: ``G · twist_dot + a₀``."""
-        _, g, a0, _, _, _ = self._state(pose, twist)
+        _, g, _, a0, _, _ = self._state(pose, twist)
         return g @ _vector(twist_dot, "twist_dot") + a0
 
     def friction_torque(self, pose, twist) -> np.ndarray:
         """Generalised Hooke-joint friction forces τ_friction (nv) at a platform state, N / N·m."""
-        return self._state(pose, twist)[3]
+        return self._state(pose, twist)[4]
 
     def platform_twist(self, q, v) -> np.ndarray:
         """The platform twist (base frame) of tree velocities v at configuration q."""
@@ -483,11 +495,7 @@ class StewartModel:
     @staticmethod
     def _twist_dot_from_a(rot: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Base-frame (ẗ, ω̇) from the free flyer's local velocity and its derivative."""
-        v_local, w_local = v[18:21], v[21:]
-        out = np.empty(6)
-        out[:3] = rot @ (a[18:21] + _skew(w_local) @ v_local)
-        out[3:] = rot @ a[21:]
-        return out
+        return _twist_dot(rot, v, a)
 
     # ------------------------------------------------------------------ dynamics
     def reduced_dynamics(self, pose, twist) -> tuple[np.ndarray, np.ndarray]:
@@ -504,16 +512,14 @@ class StewartModel:
 
         such that ``M @ twist_dot + h = kinematics.leg_jacobian(pose).T @ leg_forces_n``.
         """
-        q, g, a0, tau_f, _, tw = self._state(pose, twist)
-        v = g @ tw
+        q, g, v, a0, tau_f, _ = self._state(pose, twist)
         m_upper = pin.crba(self.model, self.data, q)  # upper triangle only
         rhs = pin.rnea(self.model, self.data, q, v, a0) - tau_f
         return _project(m_upper, g, rhs)
 
     def _forward(self, pose, twist, leg_forces_n) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(a, v, rot): tree accelerations from Pinocchio's ``constraintDynamics``."""
-        q, g, _, tau_f, rot, tw = self._state(pose, twist)
-        v = g @ tw
+        q, _, v, _, tau_f, rot = self._state(pose, twist)
         tau = tau_f
         tau[2:18:3] += _vector(leg_forces_n, "leg_forces_n")
         a = pin.constraintDynamics(
@@ -538,7 +544,7 @@ class StewartModel:
         (legs included) are in :meth:`forward_dynamics_full`.
         """
         a, v, rot = self._forward(pose, twist, leg_forces_n)
-        return self._twist_dot_from_a(rot, v, a)
+        return _twist_dot(rot, v, a)
 
     def _hinge_forces(self, lam: np.ndarray) -> np.ndarray:
         """Force of each leg on the platform (base frame) from the constraint multipliers.
@@ -565,8 +571,7 @@ class StewartModel:
         Solves ``[S  Jcᵀ] [F; λ] = rnea(q, v, a) − τ_friction`` (24 × 24; S selects the
         piston rates) with the consistent tree acceleration ``a = G · twist_dot + a₀``.
         """
-        q, g, a0, tau_f, _, tw = self._state(pose, twist)
-        v = g @ tw
+        q, g, v, a0, tau_f, _ = self._state(pose, twist)
         a = g @ _vector(twist_dot, "twist_dot") + a0
         rhs = pin.rnea(self.model, self.data, q, v, a) - tau_f
         system = self._id_system
@@ -580,8 +585,7 @@ class StewartModel:
 
     def energy(self, pose, twist) -> tuple[float, float]:
         """(kinetic, potential) energy of the whole mechanism, J (potential 0 at z = 0)."""
-        q, g, _, _, _, tw = self._state(pose, twist)
-        v = g @ tw
+        q, _, v, _, _, _ = self._state(pose, twist)
         kinetic = pin.computeKineticEnergy(self.model, self.data, q, v)
         potential = pin.computePotentialEnergy(self.model, self.data, q)
         return float(kinetic), float(potential)
