@@ -423,3 +423,31 @@ def test_non_physical_parameters_raise():
 def test_large_forces_give_finite_accelerations(model):
     out = model.forward_dynamics(kin.mid_stroke_pose(), np.zeros(6), np.full(6, 1e7))
     assert np.isfinite(out).all()
+
+
+def test_hinge_forces_balance_the_platform_alone():
+    """Newton–Euler for the platform body alone, with the hinge reaction forces from the
+    closed-chain inverse dynamics (real leg masses): an independent check of λ's sign and frame."""
+    inertia = Inertia()
+    sm = StewartModel(Geometry(hooke_viscous_friction=0.0), inertia)
+    mass = inertia.platform_mass_kg
+    for pose, twist, twist_dot in random_states(sm.geometry, 5, seed=20):
+        hinge = sm.inverse_dynamics_full(pose, twist, twist_dot).hinge_forces_n
+        rot = kin.rotation_matrix(pose[3:])
+        c = rot @ np.asarray(inertia.platform_com_m)
+        omega, alpha = twist[3:], twist_dot[3:]
+        a_com = twist_dot[:3] + np.cross(alpha, c) + np.cross(omega, np.cross(omega, c))
+        np.testing.assert_allclose(
+            hinge.sum(axis=0) + mass * np.array([0, 0, -9.81]), mass * a_com, atol=1e-7
+        )
+        inertia_world = rot @ np.diag(inertia.platform_inertia_kgm2) @ rot.T
+        arms = kin.platform_hinges_world(pose) - pose[:3] - c
+        moment = np.cross(arms, hinge).sum(axis=0)
+        expected = inertia_world @ alpha + np.cross(omega, inertia_world @ omega)
+        np.testing.assert_allclose(moment, expected, atol=1e-7)
+
+
+def test_baumgarte_gains_reach_the_constraint_models():
+    sm = StewartModel(baumgarte_kp=100.0, baumgarte_kd=20.0)
+    params = [cm.m_baumgarte_parameters for cm in sm.cms]
+    assert all(np.all(p.Kp == 100.0) and np.all(p.Kd == 20.0) for p in params)
