@@ -376,3 +376,22 @@ def test_live_with_a_policy_and_a_damaged_policy(capsys, tmp_path):
     damaged.write_bytes(policy.read_bytes()[:100])
     assert view_main([*argv, "--policy", str(damaged), "--serve-s", "0"]) == 2
     assert "policy file" in _error_line(capsys)
+
+
+def test_legend_shows_the_colour_map_end_to_end():
+    """The legend bar runs from the scale's bottom colour (left) to its top colour (right)."""
+    import io
+
+    from PIL import Image
+
+    from viz.legend import LEGEND_SIZE_PX, legend_png
+    from viz.replay import error_scale
+
+    scale = error_scale(4e-3)
+    image = np.asarray(Image.open(io.BytesIO(legend_png(scale))).convert("RGB")) / 255.0
+    assert image.shape == (LEGEND_SIZE_PX[1], LEGEND_SIZE_PX[0], 3)
+    # Bar: axes at x 5..95 %, y 42..70 % from the bottom; sample its middle row.
+    row = image[int(LEGEND_SIZE_PX[1] * (1 - 0.56))]
+    for x in (0.07, 0.5, 0.93):  # fraction of the image width
+        value = (x - 0.05) / 0.9 * 4e-3
+        np.testing.assert_allclose(row[int(x * LEGEND_SIZE_PX[0])], scale.rgb(value), atol=0.03)

@@ -180,6 +180,10 @@ def test_exported_html_opens_without_server_and_holds_animation(
     page = MeshcatPage(browser)
     page.wait_ready("stewart/closures")
     assert browser.evaluate("window.stewartSceneReady === true")
+    assert page.object_type("stewart/legend") == "Mesh:BoxGeometry"
+    assert browser.evaluate(
+        "viewer.scene_tree.find(['meshcat','stewart','legend','<object>']).object.material.map !== null"
+    )
     run = load_run(recording_file)
     from viz.static import offline_visualizer
 

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from stewart_pin.params import Geometry
-from viz.replay import ERROR_COLORMAP, PRESSURE_COLORMAP
-from viz.scene import StewartScene, colormap_rgb
+from viz.replay import error_scale, pressure_scale
+from viz.scene import StewartScene
 from viz.server import ViewerError
 
 __all__ = ["LiveSummary", "run_live", "DEFAULT_LIVE_ERROR_SCALE_M"]
@@ -50,16 +50,26 @@ class LiveSummary:
         return self.simulated_s / self.wall_s if self.wall_s > 0 else float("inf")
 
 
-def _leg_rgb(sim, color_by: str, color_scale: float | None) -> np.ndarray | None:
+def _live_scale(sim, color_by: str, color_scale: float | None):
+    """The colour scale of a live run: errors up to 5 mm, pressures up to p_s by default."""
     if color_by == "none":
         return None
     if color_by == "error":
-        scale = DEFAULT_LIVE_ERROR_SCALE_M if color_scale is None else color_scale
-        return colormap_rgb(np.abs(sim.error_m), ERROR_COLORMAP, 0.0, scale)
+        return error_scale(DEFAULT_LIVE_ERROR_SCALE_M if color_scale is None else color_scale)
+    if color_by == "pressure":
+        return pressure_scale(
+            sim.actuator.supply_pressure_pa if color_scale is None else color_scale
+        )
+    raise ViewerError(f"--color-by must be one of error, pressure, none; got {color_by!r}")
+
+
+def _leg_rgb(sim, color_by: str, scale) -> np.ndarray | None:
+    if scale is None:
+        return None
+    if color_by == "error":
+        return scale.rgb(np.abs(sim.error_m))
     # Simulator state layout (stewart_pin.sim_kernels): p_A at 24:30, p_B at 30:36.
-    load = sim.state[24:30] - sim.state[30:36]
-    scale = sim.actuator.supply_pressure_pa if color_scale is None else color_scale
-    return colormap_rgb(load, PRESSURE_COLORMAP, -scale, scale)
+    return scale.rgb(sim.state[24:30] - sim.state[30:36])
 
 
 class _PIDDriver:
@@ -153,7 +163,10 @@ def run_live(
         from tqdm import tqdm
 
         bar = tqdm(total=n_total, desc=f"live case {case}", unit="step", leave=False)
-    scene.show(sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, color_scale))
+    scale = _live_scale(sim, color_by, color_scale)
+    if scale is not None:
+        scene.set_legend(scale)
+    scene.show(sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, scale))
     start = time.monotonic()
     t0 = sim.t_s
     steps, worst = 0, 0.0
@@ -163,9 +176,7 @@ def run_live(
         sim = driver.sim
         steps += 1
         worst = max(worst, float(np.max(np.abs(sim.error_m))))
-        scene.show(
-            sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, color_scale)
-        )
+        scene.show(sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, scale))
         if bar is not None:
             bar.update(1)
         lag = start + (sim.t_s - t0) / speed - time.monotonic()

@@ -22,6 +22,10 @@ from viz.server import ViewerError
 __all__ = [
     "ColorBy",
     "RunFrames",
+    "ColorScale",
+    "color_scale",
+    "error_scale",
+    "pressure_scale",
     "leg_colors",
     "build_animation",
     "playback_times",
@@ -170,30 +174,65 @@ def check_consistency(run: RunFrames, tol_m: float = 1e-6, source: str = "the ru
         )
 
 
-def leg_colors(run: RunFrames, color_by: ColorBy, scale: float | None = None) -> np.ndarray | None:
-    """RGB per sample and leg (N, 6, 3) in [0, 1], or None for ``color_by='none'``.
+@dataclass(frozen=True)
+class ColorScale:
+    """How a signal maps to a cylinder colour: colour map over [vmin, vmax] (SI units)."""
 
-    ``error``: |reference − actual ΔL| over ``scale`` (m; default the run's largest
-    error) through :data:`ERROR_COLORMAP`.  ``pressure``: load pressure over ``scale``
-    (Pa; default the supply pressure) through :data:`PRESSURE_COLORMAP`, symmetric.
+    colormap: str
+    vmin: float
+    vmax: float
+    label: str
+    """What the colour shows, with the unit of the legend's numbers."""
+    legend_factor: float
+    """SI value × legend_factor = the number printed on the legend (mm, MPa)."""
+
+    def rgb(self, values) -> np.ndarray:
+        """RGB in [0, 1] of ``values`` (SI units)."""
+        return colormap_rgb(values, self.colormap, self.vmin, self.vmax)
+
+
+def error_scale(vmax_m: float) -> ColorScale:
+    """|tracking error| from 0 to ``vmax_m`` m."""
+    vmax = float(vmax_m) if vmax_m > 0 else 1e-9
+    return ColorScale(ERROR_COLORMAP, 0.0, vmax, "tracking error |e| (mm)", 1e3)
+
+
+def pressure_scale(vmax_pa: float) -> ColorScale:
+    """Load pressure from −``vmax_pa`` to +``vmax_pa`` Pa."""
+    vmax = float(vmax_pa) if vmax_pa > 0 else 1.0
+    return ColorScale(PRESSURE_COLORMAP, -vmax, vmax, "load pressure p_A − p_B (MPa)", 1e-6)
+
+
+def color_scale(run: RunFrames, color_by: ColorBy, scale: float | None = None) -> ColorScale | None:
+    """The colour scale of ``run`` for ``color_by`` (None for ``'none'``).
+
+    ``error``: |reference − actual ΔL| from 0 to ``scale`` (m; default the run's largest
+    error) through :data:`ERROR_COLORMAP`.  ``pressure``: load pressure from −``scale``
+    to +``scale`` (Pa; default the supply pressure) through :data:`PRESSURE_COLORMAP`.
     """
     if color_by == "none":
         return None
     if color_by == "error":
         if run.error_m is None:
             raise ViewerError("--color-by error needs tracking errors; the run has none")
-        err = np.abs(run.error_m)
-        vmax = float(err.max()) if scale is None else float(scale)
-        vmax = vmax if vmax > 0 else 1e-9
-        return colormap_rgb(err, ERROR_COLORMAP, 0.0, vmax)
+        return error_scale(float(np.abs(run.error_m).max()) if scale is None else scale)
     if color_by == "pressure":
         if run.load_pressure_pa is None:
             raise ViewerError("--color-by pressure needs chamber pressures; the run has none")
         vmax = scale if scale is not None else run.supply_pressure_pa
         if vmax is None:
-            vmax = float(np.abs(run.load_pressure_pa).max()) or 1.0
-        return colormap_rgb(run.load_pressure_pa, PRESSURE_COLORMAP, -float(vmax), float(vmax))
+            vmax = float(np.abs(run.load_pressure_pa).max())
+        return pressure_scale(vmax)
     raise ViewerError(f"--color-by must be one of error, pressure, none; got {color_by!r}")
+
+
+def leg_colors(run: RunFrames, color_by: ColorBy, scale: float | None = None) -> np.ndarray | None:
+    """RGB per sample and leg (N, 6, 3) in [0, 1] on :func:`color_scale`, or None."""
+    cs = color_scale(run, color_by, scale)
+    if cs is None:
+        return None
+    signal = np.abs(run.error_m) if color_by == "error" else run.load_pressure_pa
+    return cs.rgb(signal)
 
 
 def playback_times(run: RunFrames, fps: float, speed: float) -> np.ndarray:
@@ -216,7 +255,7 @@ def build_animation(
     fps: float = 30.0,
     speed: float = 1.0,
     color_by: ColorBy = "error",
-    color_scale: float | None = None,
+    color_scale_value: float | None = None,
 ):
     """A meshcat ``Animation`` of ``run`` on ``scene``.
 
@@ -228,10 +267,13 @@ def build_animation(
 
     times = playback_times(run, fps, speed)
     sampled = run.at(times)
-    if color_scale is None and color_by == "error" and run.error_m is not None:
-        # The scale of the whole run, not of the frames that happen to be sampled.
-        color_scale = float(np.abs(run.error_m).max()) or None
-    colors = leg_colors(sampled, color_by, color_scale)
+    # The scale of the whole run, not of the frames that happen to be sampled.
+    scale = color_scale(run, color_by, color_scale_value)
+    colors = None
+    if scale is not None:
+        signal = np.abs(sampled.error_m) if color_by == "error" else sampled.load_pressure_pa
+        colors = scale.rgb(signal)
+        scene.set_legend(scale)
     anim = Animation(default_framerate=fps)
     for k in range(times.size):
         # The last frame may fall between whole frames: place it at its true playback time.

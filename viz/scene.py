@@ -274,6 +274,30 @@ class StewartScene:
         if leg_rgb is not None:
             self.set_leg_colors(leg_rgb)
 
+    def legend_node(self) -> str:
+        """Meshcat path of the colour legend board."""
+        return f"{ROOT}/legend"
+
+    def set_legend(self, scale) -> None:
+        """Stand a colour legend (a :class:`viz.replay.ColorScale`) beside the platform,
+        facing the default camera."""
+        import meshcat.geometry as mg
+
+        from viz.legend import LEGEND_SIZE_PX, legend_png
+
+        width_m = 0.8
+        height_m = width_m * LEGEND_SIZE_PX[1] / LEGEND_SIZE_PX[0]
+        texture = mg.ImageTexture(image=mg.PngImage(legend_png(scale)))
+        board = mg.Box([width_m, 0.002, height_m])
+        self.vis[self.legend_node()].set_object(board, mg.MeshBasicMaterial(map=texture))
+        # Face the default camera (which looks along -(1, -1) in the base's x-y plane):
+        # board x along (1, 1)/√2, z up, its thin y axis along (-1, 1)/√2.
+        frame = np.eye(4)
+        c = np.sqrt(0.5)
+        frame[:3, :3] = np.column_stack([[c, c, 0.0], [-c, c, 0.0], [0.0, 0.0, 1.0]])
+        frame[:3, 3] = [0.75, 0.75, 1.45]
+        self.vis[self.legend_node()].set_transform(frame)
+
     def set_camera(self) -> None:
         """A three-quarter view of the whole platform."""
         # The orbit controls look at the camera group's origin: lift it to mid-height.
@@ -281,4 +305,4 @@ class StewartScene:
         lift[2, 3] = 0.55
         self.vis["/Cameras/default"].set_transform(lift)
         # three.js camera coordinates: (x, up, -y).
-        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [1.7, 0.8, 1.5])
+        self.vis["/Cameras/default/rotated/<object>"].set_property("position", [1.6, 1.25, 1.6])
