@@ -73,7 +73,12 @@ class ModelError(ValueError):
 
 
 def _vector(value, name: str, size: int = 6) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
+    """``value`` as a contiguous float vector of shape (size,), all finite (contiguous so
+    that the compiled kernel is not specialised again for strided views)."""
+    try:
+        arr = np.ascontiguousarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ModelError(f"{name} must be {size} numbers; got {value!r}") from exc
     if arr.shape != (size,):
         raise ModelError(f"{name} must have shape ({size},); got {arr.shape}")
     if not np.isfinite(arr).all():
