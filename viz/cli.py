@@ -149,13 +149,13 @@ def _write_screenshot(url: str, path: Path) -> None:
 
 
 def _hold(server, serve_s: float | None) -> None:
+    from viz.server import ViewerError
+
     if serve_s is None:
-        print("serving; press Ctrl-C to stop")
+        print("serving; press Ctrl-C to stop", flush=True)
     deadline = None if serve_s is None else time.monotonic() + serve_s
     while deadline is None or time.monotonic() < deadline:
         if not server.alive():
-            from viz.server import ViewerError
-
             raise ViewerError("the meshcat server stopped")
         time.sleep(0.1 if deadline is None else min(0.1, max(0.0, deadline - time.monotonic())))
 
