@@ -74,16 +74,26 @@ def _platform_pixels(page: MeshcatPage, scene: StewartScene) -> int:
     return int(np.count_nonzero(np.abs(with_platform - without).sum(axis=2) > 30))
 
 
-def _wait_positions(page: MeshcatPage, paths, expected, timeout_s=10.0) -> float:
-    """Largest gap between drawn and expected positions, once the browser caught up."""
+def _wait_positions(page: MeshcatPage, paths, expected, timeout_s=10.0, ordered=True) -> float:
+    """Largest gap between drawn and expected positions, once the browser caught up.
+
+    ``ordered=False``: each drawn point is matched to its nearest expected point (for
+    geometry whose order in the URDF is not the hinges' order), and every expected
+    point must be matched.
+    """
+    expected = np.asarray(expected, dtype=float)
     deadline = time.monotonic() + timeout_s
     while True:
         got = page.positions(paths)
-        gap = (
-            np.inf
-            if any(p is None for p in got)
-            else float(np.max(np.abs(np.array(got) - expected)))
-        )
+        if any(p is None for p in got):
+            gap = np.inf
+        elif ordered:
+            gap = float(np.max(np.abs(np.array(got) - expected)))
+        else:
+            dist = np.linalg.norm(np.array(got)[:, None, :] - expected[None, :, :], axis=2)
+            gap = float(dist.min(axis=1).max())
+            if len(set(dist.argmin(axis=1).tolist())) != len(expected):
+                gap = np.inf
         if gap < BROWSER_ATOL_M or time.monotonic() > deadline:
             return gap
         time.sleep(0.05)
@@ -116,8 +126,9 @@ def test_served_scene_holds_platform_and_is_drawn(browser, stewart):
 
 
 def test_drawn_hinges_match_kinematics_for_several_poses(browser, stewart):
-    """Leg tips (through the legs' joints) and platform hinge spheres (through the
-    platform's free-flyer), as the browser draws them, vs the closed-form hinges."""
+    """Base hinge spheres, leg tips (through the legs' joints) and platform hinge spheres
+    (through the platform's free-flyer), as the browser draws them, vs the geometry's
+    base hinges and the closed-form platform hinges."""
     with MeshcatServer(port=0) as server:
         scene = StewartScene(stewart, server.visualizer())
         scene.show(POSES[0])
@@ -128,14 +139,22 @@ def test_drawn_hinges_match_kinematics_for_several_poses(browser, stewart):
         spheres = [
             i for i in scene.platform_objects if type(objects[i].geometry).__name__ == "Sphere"
         ]
+        base = [
+            i
+            for i, g in enumerate(objects)
+            if g.parentJoint == 0 and type(g.geometry).__name__ == "Sphere"
+        ]
+        assert len(base) == 6
+        base_paths = [scene.node(i) for i in base]
+        hinges = stewart.geometry.base_hinges_m
+        assert _wait_positions(page, base_paths, hinges, ordered=False) < BROWSER_ATOL_M
         for pose in POSES:
             scene.show(pose)
             hinges = kin.platform_hinges_world(pose)
             tips = [scene.closure_node(i) for i in range(6)]
             assert _wait_positions(page, tips, hinges) < BROWSER_ATOL_M
-            drawn = np.array(page.positions([scene.node(i) for i in spheres]))
-            gaps = np.linalg.norm(drawn[:, None, :] - hinges[None, :, :], axis=2).min(axis=1)
-            assert np.all(gaps < BROWSER_ATOL_M)
+            sphere_paths = [scene.node(i) for i in spheres]
+            assert _wait_positions(page, sphere_paths, hinges, ordered=False) < BROWSER_ATOL_M
 
 
 def _check_replay(page: MeshcatPage, scene: StewartScene, run, speed: float) -> None:
