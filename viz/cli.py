@@ -39,8 +39,8 @@ class Args:
     """Write a standalone HTML file of the scene (with the replay when --run is given) and exit."""
     live: bool = False
     """Run the simulator in real time and show the platform following the reference."""
-    case: int = 1
-    """Paper trajectory case for --live (1 or 2)."""
+    case: int | None = None
+    """Paper trajectory case for --live (1 or 2; default 1, or the policy's own case)."""
     policy: Path | None = None
     """Trained DDPG-PID policy for --live (default: the fixed-gain PID baseline)."""
     duration_s: float | None = None
@@ -106,7 +106,7 @@ def _check_options(args: Args) -> None:
         raise ViewerError(f"--serve-s must be >= 0; got {args.serve_s}")
     if args.duration_s is not None and not args.duration_s > 0:
         raise ViewerError(f"--duration-s must be > 0; got {args.duration_s}")
-    if args.case not in (1, 2):
+    if args.case is not None and args.case not in (1, 2):
         raise ViewerError(f"--case must be 1 or 2; got {args.case}")
     if args.policy is not None and not args.live:
         raise ViewerError("--policy is for --live")

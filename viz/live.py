@@ -99,26 +99,31 @@ class _PIDDriver:
 
 
 class _PolicyDriver:
-    """A trained policy acting through the Gymnasium env."""
+    """A trained policy acting through the Gymnasium env it was trained for.
 
-    def __init__(self, policy: Path, case: int, duration_s: float | None):
+    ``case`` and ``duration_s`` (when given) override the env's own, so a policy can be
+    watched on the other case.
+    """
+
+    def __init__(self, policy: Path, case: int | None, duration_s: float | None):
         if not policy.is_file():
             raise ViewerError(f"policy file {policy} does not exist")
-        import gymnasium as gym
+        from rl.checkpoint import CheckpointError
+        from rl.compare import load_policy_env
 
-        import rl
-        from rl.checkpoint import CheckpointError, load_agent
-
-        kwargs = {"case": case}
-        if duration_s is not None:
-            kwargs["duration_s"] = duration_s
-        self.env = gym.make(rl.ENV_ID, **kwargs)
         try:
-            self.agent, _ = load_agent(
-                policy, rl.ENV_ID, self.env.observation_space, self.env.action_space, device="cpu"
-            )
+            self.agent, self.env, kwargs = load_policy_env(policy)
         except CheckpointError as exc:
             raise ViewerError(f"policy file {policy}: {exc}") from None
+        overrides = {}
+        if case is not None and kwargs.get("case", 1) != case:
+            overrides["case"] = case
+        if duration_s is not None:
+            overrides["duration_s"] = duration_s
+        if overrides:
+            from rl.env import StewartPIDEnv
+
+            self.env = StewartPIDEnv(**{**kwargs, **overrides})
         self.obs, _ = self.env.reset(seed=0)
         self.failure: str | None = None
 
@@ -136,7 +141,7 @@ class _PolicyDriver:
 
 def run_live(
     scene: StewartScene,
-    case: int = 1,
+    case: int | None = None,
     policy: Path | None = None,
     duration_s: float | None = None,
     speed: float = 1.0,
@@ -146,12 +151,15 @@ def run_live(
     max_steps: int | None = None,
     progress: bool = True,
 ) -> LiveSummary:
-    """Simulate and show until the trajectory ends (or ``max_steps`` agent steps)."""
+    """Simulate and show until the trajectory ends (or ``max_steps`` agent steps).
+
+    ``case``: the paper's case (default 1 under PID; a policy's own case under a policy).
+    """
     if not speed > 0:
         raise ViewerError(f"--speed must be > 0; got {speed}")
     geometry = Geometry() if geometry is None else geometry
     if policy is None:
-        driver = _PIDDriver(case, duration_s, geometry, scene.stewart)
+        driver = _PIDDriver(1 if case is None else case, duration_s, geometry, scene.stewart)
     else:
         driver = _PolicyDriver(Path(policy), case, duration_s)
     sim = driver.sim
@@ -162,7 +170,7 @@ def run_live(
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=n_total, desc=f"live case {case}", unit="step", leave=False)
+        bar = tqdm(total=n_total, desc="live", unit="step", leave=False)
     scale = _live_scale(sim, color_by, color_scale)
     if scale is not None:
         scene.set_legend(scale)
