@@ -237,6 +237,17 @@ def _error_line(capsys) -> str:
     return err
 
 
+def test_run_folder_is_read_through_its_recording(tmp_path, recording_file):
+    from viz.runs import load_run
+
+    folder = tmp_path / "out"
+    folder.mkdir()
+    with pytest.raises(ViewerError, match="without a recording.npz"):
+        load_run(folder)
+    (folder / "recording.npz").write_bytes(recording_file.read_bytes())
+    np.testing.assert_array_equal(load_run(folder).pose, load_run(recording_file).pose)
+
+
 def test_missing_run_file(capsys, tmp_path):
     assert (
         view_main(["--run", str(tmp_path / "nope.npz"), "--export", str(tmp_path / "x.html")]) == 2

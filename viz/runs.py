@@ -18,7 +18,10 @@ from stewart_pin.params import Geometry, ParameterError, from_dict
 from viz.replay import RunFrames
 from viz.server import ViewerError
 
-__all__ = ["load_run", "frames_from_recording"]
+__all__ = ["load_run", "frames_from_recording", "RECORDING_NAME"]
+
+RECORDING_NAME = "recording.npz"
+"""File name of the recording in a run's output folder."""
 
 
 def _reference_pose(config: dict, t_s: np.ndarray) -> np.ndarray | None:
@@ -65,7 +68,8 @@ def frames_from_recording(recording, source: str = "the run") -> RunFrames:
 
 
 def load_run(path) -> RunFrames:
-    """Read the run file at ``path`` for the viewer; raises :class:`ViewerError` if unusable."""
+    """Read the run file at ``path`` (or ``path/recording.npz`` for a run's output folder)
+    for the viewer; raises :class:`ViewerError` if unusable."""
     from stewart_pin.recording import Recording
 
     path = Path(path)
@@ -73,7 +77,11 @@ def load_run(path) -> RunFrames:
     if not path.exists():
         raise ViewerError(f"{source} does not exist")
     if path.is_dir():
-        raise ViewerError(f"{source} is a directory, not a recording")
+        # The output folder of `stewart-pin simulate` / `evaluate` holds recording.npz.
+        if not (path / RECORDING_NAME).is_file():
+            raise ViewerError(f"{source} is a directory without a {RECORDING_NAME}")
+        path = path / RECORDING_NAME
+        source = f"run file {path}"
     try:
         recording = Recording.load(path)
     except (
