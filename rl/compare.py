@@ -111,7 +111,7 @@ def compare(args: Args) -> int:
             file=sys.stderr,
         )
         return 2
-    agent, env, env_kwargs = load_policy_env(policy)
+    agent, env, env_kwargs = load_policy_env(policy, record=True)
     if env_kwargs.get("case", args.case) != args.case:
         print(
             f"stewart-pin compare: {policy} was trained on case {env_kwargs.get('case')}, "

@@ -85,6 +85,10 @@ class DDPGConfig:
     returns, the greedy policy is unchanged (1: the paper's rewards as they are)."""
     noise: OUNoiseConfig = field(default_factory=OUNoiseConfig)
     """Exploration noise on normalised actions (Table 2: OU, 'variance' 50, decay 1e-4)."""
+    initial_action: tuple[float, ...] | None = None
+    """If given, the actor's output bias is set to atanh(initial_action) (values in
+    (-1, 1), one per action or one for all) so the untrained policy starts there instead
+    of at the box centre; None keeps the small random output layer of Lillicrap et al."""
     seed: int = 0
     """Seeds network initialisation, replay sampling and exploration noise."""
     device: str = "auto"
@@ -109,18 +113,26 @@ class DDPGConfig:
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(f"DDPGConfig.{name} = {getattr(self, name)!r} is out of range")
+        if self.initial_action is not None and not all(-1 < a < 1 for a in self.initial_action):
+            raise ValueError(
+                f"DDPGConfig.initial_action = {self.initial_action} must lie in (-1, 1)"
+            )
         if not self.hidden_sizes or min(self.hidden_sizes) < 1:
             raise ValueError(f"DDPGConfig.hidden_sizes must be positive, got {self.hidden_sizes}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["hidden_sizes"] = list(self.hidden_sizes)
+        if self.initial_action is not None:
+            d["initial_action"] = list(self.initial_action)
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> DDPGConfig:
         d = dict(d)
         d["hidden_sizes"] = tuple(d["hidden_sizes"])
+        if d.get("initial_action") is not None:
+            d["initial_action"] = tuple(d["initial_action"])
         d["noise"] = OUNoiseConfig(**d["noise"])
         return cls(**d)
 
@@ -246,6 +258,10 @@ class DDPG:
         torch.manual_seed(config.seed)
         hidden, bn = tuple(config.hidden_sizes), config.batch_norm
         self.actor = Actor(self.obs_dim, self.act_dim, hidden, bn).to(self.device)
+        if config.initial_action is not None:
+            start = np.broadcast_to(np.asarray(config.initial_action, float), (self.act_dim,))
+            with torch.no_grad():
+                self.actor.net[-1].bias.copy_(torch.as_tensor(np.arctanh(start)))
         self.critic = Critic(self.obs_dim, self.act_dim, hidden, bn).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).eval()
         self.critic_target = copy.deepcopy(self.critic).eval()

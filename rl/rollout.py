@@ -28,13 +28,21 @@ class Rollout:
     terminated: bool = False
     truncated: bool = False
     failure: str | None = None
+    recording: Any = None
+    """The simulator's :class:`~stewart_pin.recording.Recording` when the env records."""
 
     @property
     def episode_return(self) -> float:
         return float(np.sum(self.reward))
 
     def signed_max_error_m(self, from_s: float = 0.0) -> np.ndarray:
-        """Per cylinder, the error of largest magnitude at t >= from_s, with its sign (m)."""
+        """Per cylinder, the error of largest magnitude at t >= from_s, with its sign (m).
+
+        From the simulator's recording (every ``record_period_s``, the metric of
+        ``stewart-pin simulate``) when there is one, else from the agent-step samples.
+        """
+        if self.recording is not None:
+            return self.recording.signed_peak_error_m(from_s)
         mask = self.t_s >= from_s - 1e-9
         if not np.any(mask):
             raise ValueError(
@@ -83,6 +91,7 @@ def rollout(
         terminated=bool(terminated),
         truncated=bool(truncated),
         failure=info.get("failure"),
+        recording=env.simulator.recording() if env.record else None,
     )
 
 

@@ -43,9 +43,11 @@ def fast_ddpg() -> DDPGConfig:
     trained with: 256-unit layers and batch 128 (4x cheaper updates), Adam at 1e-3 for
     both networks (RMSprop at 1e-4 / 5e-5 moves a Q of order 1e3 by 5e-5 per update),
     rewards scaled by 1e-2 before they reach the critic (``reward_scale``), gamma 0.9
-    (the loop's response to a gain change settles within a few 0.02 s steps), and an OU
-    'variance' of 3 decaying by 2e-4 per step instead of 50 / 1e-4 (sigma 50 is
-    bang-bang exploration for the first ~15 episodes).
+    (the loop's response to a gain change settles within a few 0.02 s steps), and OU
+    noise with 'variance' 1 (decay 1e-4 per step, as in the paper) and a mean attraction
+    of 5 1/s instead of 0.15 1/s: with 0.15 1/s the process is a random walk over a 15 s
+    episode (std ~ sigma sqrt(t), i.e. bang-bang for sigma 50 and even for sigma 3); with
+    5 1/s its stationary std is sigma / sqrt(2 * 5) ~ 0.3 on the [-1, 1] actions.
     """
     return DDPGConfig(
         hidden_sizes=(256, 256),
@@ -56,7 +58,7 @@ def fast_ddpg() -> DDPGConfig:
         gamma=0.9,
         learning_starts=512,
         reward_scale=1e-2,
-        noise=OUNoiseConfig(initial_sigma=3.0, decay_rate=2e-4),
+        noise=OUNoiseConfig(initial_sigma=1.0, decay_rate=1e-4, mean_attraction=5.0),
         device="cpu",
     )
 
@@ -83,6 +85,10 @@ class Args:
     """Learner settings (the paper's Table 2 values are DDPGConfig's own defaults)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward coefficients (the paper's by default)."""
+    initial_gains: tuple[float, float, float] | None = (8000.0, 0.1, 0.1)
+    """The untrained policy starts at these (kp, ki, kd) on every cylinder (the paper's PID),
+    each normalised action clipped to [-0.98, 0.98] so tanh is not saturated (ki and kd
+    then start at 8 and 4); ignored if --ddpg.initial-action is given; None: box centre."""
     eval_every: int = 5
     """Deterministic evaluation over the whole trajectory every this many episodes (0: never)."""
     save_replay: bool = True
@@ -114,7 +120,7 @@ def make_env(args: Args, evaluation: bool = False):
     from rl.env import StewartPIDEnv
 
     if evaluation:
-        return StewartPIDEnv(**env_kwargs(args))
+        return StewartPIDEnv(**env_kwargs(args), record=True)
     return gym.make(ENV_ID, max_episode_steps=args.episode_steps, **env_kwargs(args))
 
 
@@ -200,6 +206,13 @@ def train(args: Args, command: str = "") -> int:
     env = make_env(args)
     eval_env = make_env(args, evaluation=True)
     ddpg_config = dataclasses.replace(args.ddpg, seed=args.seed)
+    if args.initial_gains is not None and ddpg_config.initial_action is None:
+        from rl.env import action_from_gains
+
+        start = action_from_gains(*args.initial_gains, eval_env.gain_box)
+        ddpg_config = dataclasses.replace(
+            ddpg_config, initial_action=tuple(np.clip(start, -0.98, 0.98).tolist())
+        )
     if ckpt_path.exists():
         agent, extra = load_agent(ckpt_path, ENV_ID, env.observation_space, env.action_space)
         wall_offset = float(extra.get("wall_s", 0.0))

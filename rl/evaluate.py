@@ -1,0 +1,95 @@
+"""``stewart-pin evaluate``: a deterministic rollout of a trained policy over a whole case.
+
+Writes to ``--out`` what ``stewart-pin simulate`` writes for a fixed-gain run (the
+simulator's recording, its metrics and plots, made by the simulator layer's own
+functions), plus the agent's gains over time (the paper's Figs. 9 and 12) as a figure
+and as ``gains.csv``.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+
+@dataclass
+class Args:
+    """Deterministic rollout of a trained DDPG-PID policy."""
+
+    checkpoint: Path | None = None
+    """Policy or checkpoint file (default: the shipped rl/policies/case{case}/policy.pt)."""
+    case: int | None = None
+    """The paper's case (1 or 2); by default the one the policy was trained on."""
+    out: Path = Path("out/evaluate")
+    """Output directory."""
+    torch_threads: int = 1
+    """PyTorch intra-op threads."""
+
+
+def main(argv: list[str]) -> int:
+    args = tyro.cli(Args, args=argv)
+    import torch
+
+    from rl.compare import default_policy, load_policy_env, plot_gains
+    from rl.rollout import rollout
+
+    torch.set_num_threads(max(1, args.torch_threads))
+    policy = args.checkpoint or default_policy(args.case or 1)
+    if not policy.exists():
+        print(f"stewart-pin evaluate: no policy or checkpoint at {policy}", file=sys.stderr)
+        return 2
+    agent, env, env_kwargs = load_policy_env(policy, record=True)
+    if args.case is not None and env_kwargs.get("case") != args.case:
+        print(
+            f"stewart-pin evaluate: {policy} was trained on case {env_kwargs.get('case')}, "
+            f"not {args.case}",
+            file=sys.stderr,
+        )
+        return 2
+    ro = rollout(env, agent.policy)
+    rec = ro.recording
+    rec.config["controller"] = {
+        "kind": "ddpg_pid",
+        "policy": str(policy),
+        "env_kwargs": env_kwargs,
+        "agent_steps": agent.global_step,
+    }
+    args.out.mkdir(parents=True, exist_ok=True)
+    write_simulate_outputs(rec, args.out, env.trajectory.motion_start_s)
+    header = "t_s," + ",".join(f"{g}{i + 1}" for g in ("kp", "ki", "kd") for i in range(6))
+    np.savetxt(
+        args.out / "gains.csv",
+        np.column_stack([ro.t_s, ro.kp, ro.ki, ro.kd]),
+        delimiter=",",
+        header=header,
+        comments="",
+        fmt="%.6g",
+    )
+    plot_gains(ro, args.out / "gains.png", f"{env.trajectory.name}: DDPG-PID gains")
+    metrics = rec.metrics(env.trajectory.motion_start_s)
+    metrics.update(episode_return=ro.episode_return, terminated=ro.terminated, failure=ro.failure)
+    (args.out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    err = np.asarray(metrics["signed_peak_error_m"]) * 1e3
+    print(f"{env.trajectory.name}, DDPG-PID ({policy}):")
+    print("  signed peak error (mm): " + "  ".join(f"{v:+.3f}" for v in err))
+    if ro.failure:
+        print(f"  ended early: {ro.failure}")
+    print(f"  outputs in {args.out}")
+    return 0
+
+
+def write_simulate_outputs(rec, out: Path, motion_start_s: float) -> None:
+    """The recording and the figures ``stewart-pin simulate`` writes, by its own functions."""
+    rec.save(out / "recording.npz")
+    from stewart_pin import plots
+
+    plots.plot_run(rec, out, start_s=motion_start_s)
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

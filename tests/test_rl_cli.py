@@ -1,0 +1,129 @@
+"""train -> resume -> evaluate -> compare through the ``stewart-pin`` command, on a tiny budget."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from stewart_pin.cli import main
+
+TINY = [
+    "--case",
+    "2",
+    "--episode-steps",
+    "10",
+    "--duration-s",
+    "6.0",
+    "--eval-every",
+    "2",
+    "--ddpg.hidden-sizes",
+    "16",
+    "16",
+    "--ddpg.batch-size",
+    "8",
+    "--ddpg.learning-starts",
+    "8",
+    "--quiet",
+]
+
+
+@pytest.mark.slow
+def test_train_resume_evaluate_compare(tmp_path):
+    run = tmp_path / "run"
+    assert main(["train", *TINY, "--episodes", "2", "--run-dir", str(run)]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["args"]["ddpg"]["hidden_sizes"] == [16, 16]
+    assert config["command"].startswith("stewart-pin train --case 2")
+    # resuming the same run to 3 episodes appends exactly one episode
+    ships = tmp_path / "ship"
+    assert (
+        main(["train", *TINY, "--episodes", "3", "--run-dir", str(run), "--policy-out", str(ships)])
+        == 0
+    )
+    with (run / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["episode"]) for r in rows] == [1, 2, 3]
+    assert [int(r["global_step"]) for r in rows] == [10, 20, 30]
+    assert sorted(p.name for p in ships.iterdir()) == [
+        "config.json",
+        "eval.csv",
+        "policy.pt",
+        "progress.csv",
+    ]
+    assert any((run / "tb").iterdir())
+
+    out = tmp_path / "eval"
+    assert (
+        main(
+            ["evaluate", "--checkpoint", str(ships / "policy.pt"), "--case", "2", "--out", str(out)]
+        )
+        == 0
+    )
+    gains = np.loadtxt(out / "gains.csv", delimiter=",", skiprows=1)
+    assert gains.shape == (300, 19)  # 6 s of 0.02 s steps; t, 18 gains
+    assert np.all((gains[:, 1:7] >= 5000) & (gains[:, 1:7] <= 11000))
+    assert (out / "recording.npz").exists() and (out / "gains.png").exists()
+
+    cmp_out = tmp_path / "compare"
+    assert (
+        main(
+            [
+                "compare",
+                "--case",
+                "2",
+                "--policy",
+                str(ships / "policy.pt"),
+                "--out",
+                str(cmp_out),
+                "--search.kp-points",
+                "2",
+                "--search.ki-grid",
+                "0.1",
+                "--search.kd-grid",
+                "0.1",
+                "--search.refine-evaluations",
+                "1",
+            ]
+        )
+        == 0
+    )
+    summary = json.loads((cmp_out / "summary.json").read_text())
+    for name in ("pid", "ddpg_pid", "best_fixed_pid"):
+        assert len(summary["controllers"][name]["max_abs_error_m"]) == 6
+        assert "gains" in summary["controllers"][name]
+    pid = np.array(summary["controllers"]["pid"]["max_abs_error_m"])
+    for name in ("ddpg_pid", "best_fixed_pid"):
+        err = np.array(summary["controllers"][name]["max_abs_error_m"])
+        np.testing.assert_allclose(summary["reduction_vs_pid"][name], 1 - err / pid, rtol=1e-12)
+    # the best fixed gains are never worse than the paper's PID on the search objective
+    best = np.array(summary["controllers"]["best_fixed_pid"]["max_abs_error_m"])
+    assert np.max(best / pid) <= 1.0 + 1e-12
+    for fig in ("errors.png", "gains.png", "reductions.png", "reward_curve.png"):
+        assert (cmp_out / fig).exists()
+    assert "## Verdict" in (cmp_out / "report.md").read_text()
+
+
+def test_train_rejects_bad_case(capsys):
+    assert main(["train", "--case", "3", "--quiet"]) == 2
+    assert "--case must be 1 or 2" in capsys.readouterr().err
+
+
+def test_compare_without_policy_is_a_clear_error(tmp_path, capsys):
+    assert (
+        main(
+            [
+                "compare",
+                "--case",
+                "1",
+                "--policy",
+                str(tmp_path / "none.pt"),
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 2
+    )
+    assert "no policy" in capsys.readouterr().err
