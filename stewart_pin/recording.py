@@ -1,0 +1,209 @@
+"""A recorded simulation run: every signal a user looks at, plus the full configuration.
+
+Saved as one ``.npz`` file: the signal arrays, and the configuration (geometry, inertia,
+actuator parameters, simulator config, trajectory, gains and run metadata) as a JSON
+string under the key ``config_json``.  :meth:`Recording.load` rebuilds the object;
+:meth:`Recording.configuration` rebuilds the parameter dataclasses.
+
+Signals (N samples every ``record_period_s``; (N, 6) unless noted), SI units:
+
+``t_s`` (N,), ``reference_delta_l_m``, ``delta_l_m``, ``velocity_m_s`` (piston ΔL̇),
+``error_m`` (reference − actual), ``current_ma`` (valve current held by the PID),
+``spool`` (normalised), ``p_a_pa``, ``p_b_pa`` (chamber pressures, gauge),
+``q_a_m3s``, ``q_b_m3s`` (valve flows into the piston-side and rod-side chambers),
+``force_n`` (net actuator force on the leg), ``end_stop_force_n``, ``pose`` and
+``twist`` of the platform.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Recording", "SIGNALS"]
+
+SIGNALS = (
+    "t_s",
+    "reference_delta_l_m",
+    "delta_l_m",
+    "velocity_m_s",
+    "error_m",
+    "current_ma",
+    "spool",
+    "p_a_pa",
+    "p_b_pa",
+    "q_a_m3s",
+    "q_b_m3s",
+    "force_n",
+    "end_stop_force_n",
+    "pose",
+    "twist",
+)
+
+
+@dataclass
+class Recording:
+    """A whole run; arrays as described in the module docstring."""
+
+    t_s: np.ndarray
+    reference_delta_l_m: np.ndarray
+    delta_l_m: np.ndarray
+    velocity_m_s: np.ndarray
+    error_m: np.ndarray
+    current_ma: np.ndarray
+    spool: np.ndarray
+    p_a_pa: np.ndarray
+    p_b_pa: np.ndarray
+    q_a_m3s: np.ndarray
+    q_b_m3s: np.ndarray
+    force_n: np.ndarray
+    end_stop_force_n: np.ndarray
+    pose: np.ndarray
+    twist: np.ndarray
+    config: dict = field(default_factory=dict)
+    """geometry, inertia, actuator, simulator, trajectory (dicts) and run metadata."""
+
+    @classmethod
+    def from_states(cls, t, states, currents, sim) -> Recording:
+        """Build from the simulator's raw state samples (N, 42) and held currents (N, 6)."""
+        from stewart_pin import sim_kernels as K
+        from stewart_pin.params import to_dict
+        from stewart_pin.trajectories import trajectory_to_dict
+
+        states = np.ascontiguousarray(states)
+        dl, dlr, force, qa, qb, stop = K.outputs(
+            states, np.ascontiguousarray(currents), sim._pk, sim._base, sim._plat, sim._leg0
+        )
+        ref = sim.trajectory.delta_l(t)
+        duration = float(t[-1]) if len(t) else 0.0
+        config = {
+            "geometry": to_dict(sim.geometry),
+            "inertia": to_dict(sim.inertia),
+            "actuator": to_dict(sim.actuator),
+            "simulator": to_dict(sim.config),
+            "trajectory": trajectory_to_dict(sim.trajectory),
+            "wall_s": float(sim.wall_s),
+            "simulated_s": duration,
+            "realtime_factor": duration / sim.wall_s if sim.wall_s > 0 else float("inf"),
+            "end_stop_contact": bool(np.any(stop != 0)),
+        }
+        rec = cls(
+            t_s=np.asarray(t, float),
+            reference_delta_l_m=ref,
+            delta_l_m=dl,
+            velocity_m_s=dlr,
+            error_m=ref - dl,
+            current_ma=np.asarray(currents, float),
+            spool=states[:, 12:18].copy(),
+            p_a_pa=states[:, 24:30].copy(),
+            p_b_pa=states[:, 30:36].copy(),
+            q_a_m3s=qa,
+            q_b_m3s=qb,
+            force_n=force,
+            end_stop_force_n=stop,
+            pose=states[:, 0:6].copy(),
+            twist=states[:, 6:12].copy(),
+            config=config,
+        )
+        rec.config["max_closure_residual_m"] = closure_residual(
+            sim.model, rec.pose[:: max(1, len(t) // 400)]
+        )
+        return rec
+
+    # ------------------------------------------------------------------ metrics
+    def window(self, start_s: float = 5.0) -> np.ndarray:
+        """Boolean mask of the samples at t ≥ ``start_s`` (the sinusoidal phase by default)."""
+        return self.t_s >= start_s - 1e-12
+
+    def max_abs_error_m(self, start_s: float = 5.0) -> np.ndarray:
+        """Per-cylinder max |error| over t ≥ ``start_s``, m."""
+        return np.abs(self.error_m[self.window(start_s)]).max(axis=0)
+
+    def signed_peak_error_m(self, start_s: float = 5.0) -> np.ndarray:
+        """Per-cylinder error of largest magnitude with its sign (the paper's tables), m."""
+        e = self.error_m[self.window(start_s)]
+        idx = np.abs(e).argmax(axis=0)
+        return e[idx, np.arange(6)]
+
+    def rms_error_m(self, start_s: float = 5.0) -> np.ndarray:
+        """Per-cylinder RMS error over t ≥ ``start_s``, m."""
+        return np.sqrt(np.mean(self.error_m[self.window(start_s)] ** 2, axis=0))
+
+    def metrics(self, start_s: float = 5.0) -> dict:
+        """The run's summary numbers, JSON-ready."""
+        return {
+            "window_start_s": start_s,
+            "max_abs_error_m": self.max_abs_error_m(start_s).tolist(),
+            "signed_peak_error_m": self.signed_peak_error_m(start_s).tolist(),
+            "rms_error_m": self.rms_error_m(start_s).tolist(),
+            "realtime_factor": self.config.get("realtime_factor"),
+            "wall_s": self.config.get("wall_s"),
+            "simulated_s": self.config.get("simulated_s"),
+            "max_closure_residual_m": self.config.get("max_closure_residual_m"),
+            "end_stop_contact": self.config.get("end_stop_contact"),
+            "max_abs_current_ma": np.abs(self.current_ma).max(axis=0).tolist(),
+            "pressure_range_pa": [
+                float(min(self.p_a_pa.min(), self.p_b_pa.min())),
+                float(max(self.p_a_pa.max(), self.p_b_pa.max())),
+            ],
+        }
+
+    # ------------------------------------------------------------------ files
+    def save(self, path) -> Path:
+        """Write the run to ``path`` (``.npz``; the suffix is added if missing)."""
+        path = Path(path)
+        if path.suffix != ".npz":
+            path = path.with_suffix(".npz")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        arrays = {name: getattr(self, name) for name in SIGNALS}
+        np.savez_compressed(path, config_json=np.array(json.dumps(self.config)), **arrays)
+        return path
+
+    @classmethod
+    def load(cls, path) -> Recording:
+        """Read a run written by :meth:`save`."""
+        with np.load(Path(path), allow_pickle=False) as data:
+            missing = [n for n in SIGNALS + ("config_json",) if n not in data.files]
+            if missing:
+                raise ValueError(f"{path} is not a stewart-pin recording: missing {missing}")
+            arrays = {name: data[name] for name in SIGNALS}
+            config = json.loads(str(data["config_json"]))
+        return cls(**arrays, config=config)
+
+    def configuration(self) -> dict:
+        """The parameter objects of the run: geometry, inertia, actuator, simulator, trajectory."""
+        from stewart_pin.hydraulics import ActuatorParams
+        from stewart_pin.params import Geometry, Inertia, from_dict
+        from stewart_pin.simulator import SimulatorConfig
+        from stewart_pin.trajectories import trajectory_from_dict
+
+        c = self.config
+        return {
+            "geometry": from_dict(Geometry, c["geometry"]),
+            "inertia": from_dict(Inertia, c["inertia"]),
+            "actuator": from_dict(ActuatorParams, c["actuator"]),
+            "simulator": from_dict(SimulatorConfig, c["simulator"]),
+            "trajectory": trajectory_from_dict(c["trajectory"]),
+        }
+
+
+def closure_residual(model, poses) -> float:
+    """Worst loop-closure gap (m) over ``poses``: rod tip vs platform anchor, from Pinocchio.
+
+    Builds the configuration of each pose and compares the world positions Pinocchio's
+    forward kinematics gives the two points of every 3D constraint.
+    """
+    import pinocchio as pin
+
+    worst = 0.0
+    for pose in np.atleast_2d(poses):
+        q = model.configuration(pose)
+        pin.forwardKinematics(model.model, model.data, q)
+        for cm in model.cms:
+            p1 = model.data.oMi[cm.joint1_id].act(cm.joint1_placement).translation
+            p2 = model.data.oMi[cm.joint2_id].act(cm.joint2_placement).translation
+            worst = max(worst, float(np.linalg.norm(p1 - p2)))
+    return worst

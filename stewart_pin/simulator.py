@@ -1,0 +1,620 @@
+"""The coupled simulator: closed-chain platform dynamics, six valve-controlled cylinders, PID.
+
+Two clocks
+----------
+* the agent step ``agent_step_s`` (0.02 s, the paper's sample time): :meth:`Simulator.step`
+  advances one agent step with per-cylinder gains ``kp, ki, kd`` (each shape (6,)) held
+  over it;
+* the PID sample period ``pid_period_s``: the PID samples the error and its output
+  current is held (zero-order hold) until the next sample.  It must divide the agent step.
+
+Integration
+-----------
+Production path (``integrator="rk4"``): the 36 states of :mod:`stewart_pin.sim_kernels`
+(platform pose and twist, spools, chamber pressures) are integrated by a fixed-step
+classical Runge–Kutta scheme compiled with numba (``substep_s``, 0.25 ms by default;
+the fastest modes are the 80 Hz valve and the 60–150 Hz hydraulic–mechanical
+resonances).  The rigid platform's own dynamics are evaluated at every stage; the
+legs' share of the closed-chain dynamics (Pinocchio's ``StewartModel.reduced_dynamics``
+minus the platform alone: leg inertia, leg gravity, Coriolis, Hooke friction) is
+refreshed every ``mechanics_period_s`` and held in between — the one approximation,
+whose effect the convergence study (``scripts/convergence_study.py``) measures.
+
+Scipy path (``integrator="scipy"``): the same compiled right-hand side and the same held
+mechanics, integrated per PID interval by ``scipy.integrate.solve_ivp`` (DOP853,
+``rtol``/``atol`` from the config).
+
+Reference path (:func:`simulate_reference`): a Python right-hand side that calls
+Pinocchio's closed-chain ``reduced_dynamics`` at every evaluation (nothing held),
+integrated by ``scipy.integrate.solve_ivp`` with tight tolerances per PID interval.  It is
+the accuracy reference of the convergence study and the naive baseline of the benchmark.
+
+The legs are always rebuilt from the platform pose by the closed-form inverse
+kinematics, so the loop closures hold to machine precision (the recording reports the
+worst residual from Pinocchio's own placements of the joints).
+
+Failure
+-------
+A non-finite state or a failed solver step raises :class:`SimulationError` with the time
+and cause; the simulator never returns NaN.  Contact with an end stop is reported in
+``Simulator.end_stop_contact`` and in the recording.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from stewart_pin import kinematics
+from stewart_pin import sim_kernels as K
+from stewart_pin.hydraulics import ActuatorParams
+from stewart_pin.params import Geometry, Inertia, ParameterError
+from stewart_pin.pid import PAPER_GAINS
+from stewart_pin.trajectories import Trajectory, paper_case
+
+__all__ = ["SimulationError", "SimulatorConfig", "Simulator", "simulate", "simulate_reference"]
+
+
+class SimulationError(RuntimeError):
+    """The integration failed; ``time_s`` and ``cause`` say where and why."""
+
+    def __init__(self, time_s: float, cause: str):
+        super().__init__(f"simulation failed at t = {time_s:.6f} s: {cause}")
+        self.time_s = time_s
+        self.cause = cause
+
+
+def _gain(value, name: str) -> np.ndarray:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (6,))
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(
+            f"PID gain {name} = {np.asarray(value)!r} must be finite and >= 0 (six values or one)"
+        )
+    return arr
+
+
+def _whole(ratio: float, what: str) -> int:
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > 1e-9 * max(1.0, ratio):
+        raise ParameterError(f"{what} must be a whole number >= 1; got {ratio!r}")
+    return int(n)
+
+
+@dataclass(frozen=True)
+class SimulatorConfig:
+    """Clocks, integrator settings and PID options of the simulator."""
+
+    agent_step_s: float = 0.02
+    """The agent's (and the paper's) sample time, s; gains are held over it."""
+    pid_period_s: float = 0.02
+    """PID sample period, s (its output is held in between).  0.02 s reproduces the paper:
+    with a 0.02 s sample time the paper's kp = 8000 lands on its errors (see README)."""
+    substep_s: float = 2.5e-4
+    """RK4 step, s (convergence study: halving it changes the errors by < 1 %)."""
+    mechanics_period_s: float = 0.02
+    """Refresh period of the legs' share of the closed-chain dynamics, s."""
+    record_period_s: float = 1e-3
+    """Recording interval, s (a multiple of ``substep_s``)."""
+    integrator: str = "rk4"
+    """``"rk4"`` (compiled fixed step) or ``"scipy"`` (solve_ivp on the compiled RHS)."""
+    rtol: float = 1e-8
+    """Relative tolerance of the ``"scipy"`` integrator."""
+    atol: float = 1e-10
+    """Absolute tolerance of the ``"scipy"`` integrator (states are scaled, see code)."""
+    current_limit_ma: float = 40.0
+    """PID output saturation, mA (the valve's rated current)."""
+    derivative_filter_s: float = 0.2
+    """Time constant of the PID's first-order derivative filter, s (0: plain backward
+    difference).  The paper's tool filters the derivative too (Simulink's PID block, filter
+    coefficient N).  Without a filter, kd = 400 (the agent's upper gain) differenced over
+    0.02 s adds 20 000 mA/m of high-frequency gain and destabilises every loop; with
+    τ = 0.2 s it adds at most kd / (τ + T) = 1800 mA/m."""
+
+    def __post_init__(self) -> None:
+        for name in (
+            "agent_step_s",
+            "pid_period_s",
+            "substep_s",
+            "mechanics_period_s",
+            "record_period_s",
+            "rtol",
+            "atol",
+            "current_limit_ma",
+        ):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ParameterError(f"SimulatorConfig.{name} = {value!r} must be > 0")
+        if self.integrator not in ("rk4", "scipy"):
+            raise ParameterError(
+                f"SimulatorConfig.integrator = {self.integrator!r} must be 'rk4' or 'scipy'"
+            )
+        if self.derivative_filter_s < 0:
+            raise ParameterError(
+                f"SimulatorConfig.derivative_filter_s = {self.derivative_filter_s!r} must be >= 0"
+            )
+        _whole(self.agent_step_s / self.pid_period_s, "agent_step_s / pid_period_s")
+        chunk = min(self.pid_period_s, self.mechanics_period_s)
+        _whole(
+            max(self.pid_period_s, self.mechanics_period_s) / chunk,
+            "pid_period_s and mechanics_period_s: the longer / the shorter",
+        )
+        _whole(chunk / self.substep_s, "min(pid_period_s, mechanics_period_s) / substep_s")
+        _whole(self.record_period_s / self.substep_s, "record_period_s / substep_s")
+
+
+@dataclass
+class _Buffers:
+    t: list = field(default_factory=list)
+    state: list = field(default_factory=list)
+    current: list = field(default_factory=list)
+
+
+class Simulator:
+    """Electro-hydraulic Stewart platform under six PID controllers.
+
+    Parameters
+    ----------
+    trajectory : Trajectory, optional
+        Reference (the paper's case 2 by default); checked against the stroke at reset.
+    actuator : ActuatorParams, optional
+        Valve and cylinder parameters (calibrated defaults).
+    geometry, inertia : optional
+        Platform geometry and inertia (Table 1 and the documented defaults).
+    config : SimulatorConfig, optional
+        Clocks and integrator settings.
+    record : bool
+        Keep the whole run for :meth:`recording` (off saves memory in RL training).
+
+    After every :meth:`step` the attributes ``t_s``, ``delta_l_m``, ``reference_delta_l_m``,
+    ``error_m``, ``error_integral_ms``, ``current_ma`` (each (6,) but ``t_s``) hold the
+    state at the end of the step.
+    """
+
+    def __init__(
+        self,
+        trajectory: Trajectory | None = None,
+        actuator: ActuatorParams | None = None,
+        geometry: Geometry | None = None,
+        inertia: Inertia | None = None,
+        config: SimulatorConfig | None = None,
+        record: bool = True,
+        model=None,
+    ):
+        from stewart_pin.model import StewartModel  # Pinocchio import kept out of module import
+
+        self.geometry = geometry or (trajectory.geometry if trajectory is not None else Geometry())
+        self.inertia = inertia or Inertia()
+        self.actuator = actuator or ActuatorParams()
+        self.config = config or SimulatorConfig()
+        self.record = record
+        self.model = model or StewartModel(self.geometry, self.inertia)
+        g = self.geometry
+        self._pk = self.actuator.packed(g.stroke_m)
+        self._base = np.ascontiguousarray(g.base_hinges_m)
+        self._plat = np.ascontiguousarray(g.platform_hinges_m)
+        self._leg0 = np.ascontiguousarray(g.initial_leg_lengths_m)
+        ine = self.inertia
+        self._plat_params = np.array(
+            [ine.platform_mass_kg, *ine.platform_inertia_kgm2, *ine.platform_com_m], dtype=float
+        )
+        c = self.config
+        self._block_s = min(c.pid_period_s, c.mechanics_period_s, c.agent_step_s)
+        self._substeps = _whole(self._block_s / c.substep_s, "block / substep")
+        self._rec_every = _whole(c.record_period_s / c.substep_s, "record / substep")
+        self._pid_every = _whole(c.pid_period_s / self._block_s, "pid / block")
+        self._mech_every = _whole(c.mechanics_period_s / self._block_s, "mechanics / block")
+        self._blocks_per_step = _whole(c.agent_step_s / self._block_s, "agent step / block")
+        self.reset(trajectory or paper_case(2, geometry=self.geometry))
+
+    # ------------------------------------------------------------------ set-up
+    def static_leg_forces(self, pose) -> np.ndarray:
+        """Leg forces (N) that hold the mechanism at rest at ``pose``: J_legᵀ F = h(pose, 0)."""
+        _, h = self.model.reduced_dynamics(pose, np.zeros(6))
+        return kinematics.leg_forces_from_wrench(pose, h, self.geometry)
+
+    def equilibrium_state(self, pose) -> np.ndarray:
+        """State at rest at ``pose`` with closed valves and balanced leakage (p_A = p_B)."""
+        force = self.static_leg_forces(pose)
+        a_a, a_b = self.actuator.piston_area_m2, self.actuator.annulus_area_m2
+        p = force / (a_a - a_b)
+        state = np.zeros(K.N_STATE)
+        state[0:6] = pose
+        state[24:30] = p
+        state[30:36] = p
+        state[36:42] = 0.0  # = p_A − p_B: the damping network is at rest
+        return state
+
+    def reset(self, trajectory: Trajectory | None = None, check_stroke: bool = True) -> None:
+        """Back to t = 0 at rest on the trajectory's start pose, PID states zeroed.
+
+        Raises :class:`kinematics.StrokeError` if the trajectory leaves the stroke.
+        """
+        if trajectory is not None:
+            self.trajectory = trajectory
+        traj = self.trajectory
+        if check_stroke:
+            traj.check_or_raise()
+        c = self.config
+        n_pid = int(np.ceil(traj.duration_s / c.pid_period_s + 1e-9)) + 1
+        self._pid_times = np.arange(n_pid) * c.pid_period_s
+        self._reference = traj.delta_l(self._pid_times)
+        self.state = self.equilibrium_state(traj.pose(0.0))
+        self._block = 0
+        # rows: integral, derivative term, previous error, current, error integral, last error
+        self._pid = np.zeros((6, 6))
+        self.t_s = 0.0
+        self._refresh_mechanics()
+        self._update_outputs()
+        self.end_stop_contact = False
+        self.wall_s = 0.0
+        self._buf = _Buffers()
+        if self.record:
+            self._buf.t.append(np.array([0.0]))
+            self._buf.state.append(self.state[None, :].copy())
+            self._buf.current.append(np.zeros((1, 6)))
+
+    def _refresh_mechanics(self) -> None:
+        pose, twist = self.state[0:6].copy(), self.state[6:12].copy()
+        m_full, h_full = self.model.reduced_dynamics(pose, twist)
+        m_p, h_p = K.platform_dynamics(pose, twist, self._plat_params)
+        self._m_extra = np.ascontiguousarray(m_full - m_p)
+        self._h_extra = np.ascontiguousarray(h_full - h_p)
+
+    def _update_outputs(self) -> None:
+        dl, _, _ = K.legs(self.state[0:6], self.state[6:12], self._base, self._plat, self._leg0)
+        self.delta_l_m = dl
+        k = int(round(self.t_s / self.config.pid_period_s))
+        if k < len(self._reference):
+            self.reference_delta_l_m = self._reference[k].copy()
+        else:
+            self.reference_delta_l_m = self.trajectory.delta_l(self.t_s)
+        self.error_m = self.reference_delta_l_m - dl
+        self.current_ma = self._pid[3].copy()
+        self.error_integral_ms = self._pid[4].copy()
+        self.pid_integral_ms = self._pid[0].copy()
+
+    # ------------------------------------------------------------------ stepping
+    def step(self, kp=None, ki=None, kd=None) -> None:
+        """Advance one agent step with gains (mA/m, mA/(m·s), mA·s/m; each (6,) or scalar) held.
+
+        Defaults are the paper's fixed gains.  Raises :class:`SimulationError` on failure.
+        """
+        gains = np.empty((3, 6))
+        for row, (name, value, default) in enumerate(
+            (("kp", kp, PAPER_GAINS.kp), ("ki", ki, PAPER_GAINS.ki), ("kd", kd, PAPER_GAINS.kd))
+        ):
+            gains[row] = _gain(default if value is None else value, name)
+        c = self.config
+        if self.t_s + c.agent_step_s > self.trajectory.duration_s + 1e-9:
+            raise SimulationError(
+                self.t_s,
+                f"a step would run past the trajectory's duration {self.trajectory.duration_s} s",
+            )
+        start = _time.perf_counter()
+        left = self._blocks_per_step
+        while left > 0:
+            if self._block % self._mech_every == 0 and self._block > 0:
+                self._refresh_mechanics()
+            n = min(left, self._mech_every - self._block % self._mech_every)
+            self._advance_blocks(gains, n)
+            left -= n
+        self._update_outputs()
+        self.wall_s += _time.perf_counter() - start
+
+    def _advance_blocks(self, gains: np.ndarray, n_blocks: int) -> None:
+        c = self.config
+        t0 = self.t_s
+        n_sub_total = n_blocks * self._substeps
+        first = self._block * self._substeps
+        n_rec = (first + n_sub_total) // self._rec_every - first // self._rec_every
+        out = np.empty((n_rec, K.N_STATE))
+        cur = np.empty((n_rec, 6))
+        if c.integrator == "rk4":
+            done, rows = K.advance(
+                self.state,
+                self._pid,
+                gains,
+                self._reference,
+                self._block,
+                n_blocks,
+                self._pid_every,
+                self._substeps,
+                c.substep_s,
+                c.pid_period_s,
+                c.derivative_filter_s,
+                c.current_limit_ma,
+                self._m_extra,
+                self._h_extra,
+                self._pk,
+                self._base,
+                self._plat,
+                self._leg0,
+                self._plat_params,
+                self._rec_every,
+                out,
+                cur,
+            )
+            if done < n_sub_total:
+                raise SimulationError(
+                    t0 + done * c.substep_s,
+                    f"non-finite state (or singular mass matrix) in an RK4 step; last finite state {self._describe()}",
+                )
+        else:
+            rows = self._scipy_blocks(gains, n_blocks, out, cur)
+        self._block += n_blocks
+        self.t_s = self._block * self._block_s
+        self._check_state()
+        if self.record and rows > 0:
+            self._buf.t.append(
+                (np.arange(first // self._rec_every + 1, first // self._rec_every + rows + 1))
+                * c.record_period_s
+            )
+            self._buf.state.append(out[:rows].copy())
+            self._buf.current.append(cur[:rows].copy())
+
+    def _scipy_blocks(self, gains, n_blocks, out, cur) -> int:
+        """The ``"scipy"`` integrator: solve_ivp (DOP853) block by block on the compiled RHS."""
+        c = self.config
+        scale = _state_scale(self.actuator)
+        rows = 0
+        for b in range(n_blocks):
+            block = self._block + b
+            # sample the PIDs with the same kernel as the compiled path (no substeps)
+            K.advance(
+                self.state,
+                self._pid,
+                gains,
+                self._reference,
+                block,
+                1,
+                self._pid_every,
+                0,
+                c.substep_s,
+                c.pid_period_s,
+                c.derivative_filter_s,
+                c.current_limit_ma,
+                self._m_extra,
+                self._h_extra,
+                self._pk,
+                self._base,
+                self._plat,
+                self._leg0,
+                self._plat_params,
+                self._rec_every,
+                out[:0],
+                cur[:0],
+            )
+            current = self._pid[3].copy()
+            args = (
+                current,
+                self._m_extra,
+                self._h_extra,
+                True,
+                self._pk,
+                self._base,
+                self._plat,
+                self._leg0,
+                self._plat_params,
+            )
+            t0 = block * self._block_s
+            first = block * self._substeps
+            k0, k1 = first // self._rec_every + 1, (first + self._substeps) // self._rec_every
+            t_eval = np.arange(k0, k1 + 1) * c.record_period_s
+            t_end = t0 + self._block_s
+            grid = (
+                t_eval
+                if len(t_eval) and abs(t_eval[-1] - t_end) < 1e-12
+                else np.append(t_eval, t_end)
+            )
+            sol = solve_ivp(
+                lambda t, y, a=args: K.rhs(y * scale, *a) / scale,
+                (t0, t_end),
+                self.state / scale,
+                method="DOP853",
+                rtol=c.rtol,
+                atol=c.atol,
+                t_eval=grid,
+            )
+            if not sol.success or not np.all(np.isfinite(sol.y)):
+                raise SimulationError(t0, f"solve_ivp failed: {sol.message}")
+            ys = sol.y.T * scale
+            self.state = ys[-1].copy()
+            n = len(t_eval)
+            out[rows : rows + n] = ys[:n]
+            cur[rows : rows + n] = current
+            rows += n
+        return rows
+
+    def _describe(self) -> str:
+        s = self.state
+        return f"pose {np.array2string(s[0:6], precision=4)}, p_A {np.array2string(s[24:30] / 1e6, precision=3)} MPa, p_B {np.array2string(s[30:36] / 1e6, precision=3)} MPa"
+
+    def _check_state(self) -> None:
+        s = self.state
+        if not np.all(np.isfinite(s)):
+            raise SimulationError(self.t_s, f"non-finite state {self._describe()}")
+        dl, _, _ = K.legs(s[0:6], s[6:12], self._base, self._plat, self._leg0)
+        stroke = self.geometry.stroke_m
+        penetration = max(-dl.min(), dl.max() - stroke)
+        if penetration > 0:
+            self.end_stop_contact = True
+        if penetration > 0.02:
+            i = int(np.argmax(np.maximum(-dl, dl - stroke)))
+            raise SimulationError(
+                self.t_s,
+                f"cylinder {i + 1} is {penetration * 1e3:.1f} mm through its end stop (ΔL = {dl[i]:.4f} m)",
+            )
+
+    # ------------------------------------------------------------------ results
+    @property
+    def done(self) -> bool:
+        """Whether the trajectory's duration has been reached."""
+        return self.t_s >= self.trajectory.duration_s - 1e-9
+
+    @property
+    def out_of_stroke(self) -> bool:
+        """Whether any ΔL is outside [0, stroke] now (the paper's isDone)."""
+        return bool(np.any(self.delta_l_m < 0) or np.any(self.delta_l_m > self.geometry.stroke_m))
+
+    def run(self, kp=None, ki=None, kd=None, progress: bool = False) -> None:
+        """Step with fixed gains until the trajectory's duration."""
+        n = int(round((self.trajectory.duration_s - self.t_s) / self.config.agent_step_s))
+        steps = range(n)
+        if progress:
+            from tqdm import tqdm
+
+            steps = tqdm(steps, desc="simulating", unit="step", leave=False)
+        for _ in steps:
+            self.step(kp, ki, kd)
+
+    def recording(self):
+        """The whole run so far as a :class:`stewart_pin.recording.Recording`."""
+        from stewart_pin.recording import Recording
+
+        if not self.record:
+            raise RuntimeError("this Simulator was created with record=False")
+        t = np.concatenate(self._buf.t)
+        states = np.concatenate(self._buf.state)
+        currents = np.concatenate(self._buf.current)
+        return Recording.from_states(t, states, currents, self)
+
+
+def _state_scale(actuator: ActuatorParams) -> np.ndarray:
+    """Typical magnitudes of the 42 states, so that one atol fits all (pressures in MPa)."""
+    scale = np.ones(K.N_STATE)
+    scale[24:42] = actuator.supply_pressure_pa
+    return scale
+
+
+def simulate(
+    trajectory: Trajectory | None = None,
+    gains=None,
+    actuator: ActuatorParams | None = None,
+    config: SimulatorConfig | None = None,
+    progress: bool = False,
+    **kwargs,
+):
+    """Run a whole trajectory with fixed gains; returns the :class:`Recording`."""
+    sim = Simulator(trajectory, actuator=actuator, config=config, **kwargs)
+    g = gains or PAPER_GAINS
+    sim.run(g.kp, g.ki, g.kd, progress=progress)
+    return sim.recording()
+
+
+def simulate_reference(
+    trajectory: Trajectory,
+    gains=None,
+    actuator: ActuatorParams | None = None,
+    config: SimulatorConfig | None = None,
+    rtol: float = 1e-10,
+    atol: float = 1e-12,
+    method: str = "DOP853",
+    duration_s: float | None = None,
+    progress: bool = False,
+    **kwargs,
+):
+    """Reference path: Pinocchio's closed-chain dynamics at every RHS call, ``solve_ivp``.
+
+    The same PID clock as the production simulator (current held over each PID period,
+    integrated interval by interval), nothing else held.  Slow; returns the Recording.
+    """
+    cfg = dataclasses.replace(config or SimulatorConfig(), integrator="rk4")
+    sim = Simulator(trajectory, actuator=actuator, config=cfg, **kwargs)
+    g = gains or PAPER_GAINS
+    end = trajectory.duration_s if duration_s is None else duration_s
+    scale = _state_scale(sim.actuator)
+    model = sim.model
+
+    def fun(t, y, current):
+        s = y * scale
+        m_full, h_full = model.reduced_dynamics(s[0:6], s[6:12])
+        return (
+            K.rhs(
+                s,
+                current,
+                m_full,
+                h_full,
+                False,
+                sim._pk,
+                sim._base,
+                sim._plat,
+                sim._leg0,
+                sim._plat_params,
+            )
+            / scale
+        )
+
+    period = cfg.pid_period_s
+    n = int(round(end / period))
+    steps = range(n)
+    if progress:
+        from tqdm import tqdm
+
+        steps = tqdm(steps, desc="reference", unit="pid step", leave=False)
+    gains = np.stack([_gain(g.kp, "kp"), _gain(g.ki, "ki"), _gain(g.kd, "kd")])
+    n_rec = _whole(period / cfg.record_period_s, "pid_period_s / record_period_s")
+    t_rec, s_rec, c_rec = [np.array([0.0])], [sim.state[None, :].copy()], [np.zeros((1, 6))]
+    start = _time.perf_counter()
+    state = sim.state.copy()
+    empty_s, empty_c = np.empty((0, K.N_STATE)), np.empty((0, 6))
+    for k in steps:
+        t0 = k * period
+        # sample the PIDs with the production kernel (zero substeps), then hold the current
+        K.advance(
+            state,
+            sim._pid,
+            gains,
+            sim._reference,
+            k,
+            1,
+            1,
+            0,
+            cfg.substep_s,
+            period,
+            cfg.derivative_filter_s,
+            cfg.current_limit_ma,
+            sim._m_extra,
+            sim._h_extra,
+            sim._pk,
+            sim._base,
+            sim._plat,
+            sim._leg0,
+            sim._plat_params,
+            1,
+            empty_s,
+            empty_c,
+        )
+        current = sim._pid[3].copy()
+        t_eval = t0 + np.arange(1, n_rec + 1) * cfg.record_period_s
+        t_eval[-1] = t0 + period
+        sol = solve_ivp(
+            fun,
+            (t0, t0 + period),
+            state / scale,
+            method=method,
+            rtol=rtol,
+            atol=atol,
+            t_eval=t_eval,
+            args=(current,),
+        )
+        if not sol.success:
+            raise SimulationError(t0, f"solve_ivp failed: {sol.message}")
+        ys = sol.y.T * scale
+        if not np.all(np.isfinite(ys)):
+            raise SimulationError(t0, "non-finite state in the reference integration")
+        state = ys[-1].copy()
+        t_rec.append(t_eval)
+        s_rec.append(ys)
+        c_rec.append(np.repeat(current[None, :], n_rec, axis=0))
+    sim.wall_s = _time.perf_counter() - start
+    sim.state = state
+    sim.t_s = n * period
+    from stewart_pin.recording import Recording
+
+    return Recording.from_states(
+        np.concatenate(t_rec), np.concatenate(s_rec), np.concatenate(c_rec), sim
+    )

@@ -1,0 +1,248 @@
+"""Reference trajectories of the platform pose, and the paper's two cases.
+
+A :class:`Trajectory` starts at the home pose (every ΔL = 0), rises smoothly to the
+mid-stroke pose, holds there and, from ``motion_start_s``, adds a sum of motion
+components to the six pose coordinates (x, y, z − z_mid in m; φ, γ, θ in rad):
+
+* :class:`Sine` — per-degree-of-freedom amplitude, angular frequency and phase;
+* :class:`Chirp` — a linear frequency sweep per degree of freedom.
+
+The rise
+--------
+The paper holds the z reference at the mid pose from t = 0, a 0.166 m step that drives
+every valve into saturation.  The tracking errors it reports are over the sinusoidal
+phase (t ≥ 5 s), which a step-free rise does not change, so the rise here is a quintic
+("minimum-jerk") blend from home to mid pose over ``rise_s`` (3 s by default: peak piston
+speed 0.094 m/s, within what the valves deliver at a fraction of the rated current),
+followed by a hold until the motion starts.
+
+Before a run, :meth:`Trajectory.check` samples the piston displacements and rejects a
+trajectory that leaves the stroke, saying which cylinder, by how much and when.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stewart_pin import kinematics
+from stewart_pin.params import Geometry
+
+__all__ = [
+    "Sine",
+    "Chirp",
+    "Trajectory",
+    "TrajectoryError",
+    "paper_case",
+    "paper_sine",
+    "PAPER_CASES",
+    "trajectory_to_dict",
+    "trajectory_from_dict",
+]
+
+
+class TrajectoryError(ValueError):
+    """A trajectory is malformed (shape, non-finite value, negative duration)."""
+
+
+def _six(value, name: str) -> tuple[float, ...]:
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (6,))
+    if not np.all(np.isfinite(arr)):
+        raise TrajectoryError(f"{name} = {value!r} must be finite")
+    return tuple(float(v) for v in arr)
+
+
+@dataclass(frozen=True)
+class Sine:
+    """``a_j sin(ω_j t' + φ_j)`` on pose coordinate j, t' = t − motion start."""
+
+    amplitude: tuple[float, ...]
+    """Six amplitudes: m for x, y, z; rad for φ, γ, θ."""
+    frequency_rad_s: tuple[float, ...]
+    """Six angular frequencies ω_j, rad/s."""
+    phase_rad: tuple[float, ...] = (0.0,) * 6
+    """Six phases φ_j, rad."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "amplitude", _six(self.amplitude, "Sine.amplitude"))
+        object.__setattr__(
+            self, "frequency_rad_s", _six(self.frequency_rad_s, "Sine.frequency_rad_s")
+        )
+        object.__setattr__(self, "phase_rad", _six(self.phase_rad, "Sine.phase_rad"))
+        if any(w < 0 for w in self.frequency_rad_s):
+            raise TrajectoryError(f"Sine.frequency_rad_s = {self.frequency_rad_s} must be >= 0")
+
+    def offset(self, tp: np.ndarray) -> np.ndarray:
+        """Pose offset at motion times ``tp`` (N,), shape (N, 6)."""
+        a, w, p = (np.asarray(v) for v in (self.amplitude, self.frequency_rad_s, self.phase_rad))
+        return a * np.sin(w * tp[:, None] + p)
+
+
+@dataclass(frozen=True)
+class Chirp:
+    """Linear sweep ``a_j sin(2π (f0 t' + (f1 − f0) t'² / (2 T)))``, frequency f0 → f1 over T."""
+
+    amplitude: tuple[float, ...]
+    """Six amplitudes: m for x, y, z; rad for φ, γ, θ."""
+    start_hz: float
+    """f0, frequency at the motion start, Hz."""
+    end_hz: float
+    """f1, frequency after ``sweep_s``, Hz (held beyond)."""
+    sweep_s: float
+    """T, sweep duration, s."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "amplitude", _six(self.amplitude, "Chirp.amplitude"))
+        if not (self.start_hz >= 0 and self.end_hz >= 0 and self.sweep_s > 0):
+            raise TrajectoryError(
+                f"Chirp needs start_hz >= 0, end_hz >= 0, sweep_s > 0; got "
+                f"{self.start_hz}, {self.end_hz}, {self.sweep_s}"
+            )
+
+    def offset(self, tp: np.ndarray) -> np.ndarray:
+        f0, f1, sweep = self.start_hz, self.end_hz, self.sweep_s
+        ts = np.minimum(tp, sweep)
+        phase = 2 * np.pi * (f0 * ts + (f1 - f0) * ts**2 / (2 * sweep) + f1 * (tp - ts))
+        return np.asarray(self.amplitude) * np.sin(phase)[:, None]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Rise from home to the mid-stroke pose, hold, then a sum of motion components.
+
+    ``pose(t)`` and ``delta_l(t)`` take a scalar or an array of times (s).
+    """
+
+    components: tuple[Sine | Chirp, ...] = ()
+    """Motion added to the mid pose from ``motion_start_s``."""
+    duration_s: float = 20.0
+    """End of the trajectory, s."""
+    rise_s: float = 3.0
+    """Duration of the quintic rise from home to mid pose, s (0: start at the mid pose)."""
+    motion_start_s: float = 5.0
+    """Start of the motion components (the paper's 5 s), s; ≥ ``rise_s``."""
+    geometry: Geometry = field(default_factory=Geometry)
+    """Platform geometry (the mid pose and the stroke come from it)."""
+    name: str = "custom"
+    """Label used in plots and recordings."""
+
+    def __post_init__(self) -> None:
+        if not (self.duration_s > 0 and np.isfinite(self.duration_s)):
+            raise TrajectoryError(f"duration_s = {self.duration_s!r} must be > 0")
+        if not (0 <= self.rise_s <= self.motion_start_s):
+            raise TrajectoryError(
+                f"rise_s = {self.rise_s!r} must be in [0, motion_start_s = {self.motion_start_s}]"
+            )
+        object.__setattr__(self, "components", tuple(self.components))
+
+    @property
+    def mid_pose(self) -> np.ndarray:
+        return kinematics.mid_stroke_pose(self.geometry)
+
+    def pose(self, t) -> np.ndarray:
+        """Reference pose (x, y, z, φ, γ, θ) at time(s) ``t``: shape (6,) or (N, 6)."""
+        scalar = np.ndim(t) == 0
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        if not np.all(np.isfinite(ts)):
+            raise TrajectoryError("time must be finite")
+        home, mid = self.geometry.home_pose, self.mid_pose
+        if self.rise_s > 0:
+            s = np.clip(ts / self.rise_s, 0.0, 1.0)
+            blend = s**3 * (10 - 15 * s + 6 * s**2)
+        else:
+            blend = np.ones_like(ts)
+        out = home + blend[:, None] * (mid - home)
+        tp = ts - self.motion_start_s
+        moving = tp > 0
+        if np.any(moving):
+            for comp in self.components:
+                out[moving] += comp.offset(tp[moving])
+        return out[0] if scalar else out
+
+    def delta_l(self, t) -> np.ndarray:
+        """Desired piston displacements ΔL (m) at time(s) ``t``: shape (6,) or (N, 6)."""
+        return kinematics.inverse_kinematics(self.pose(t), self.geometry)
+
+    def check(
+        self, sample_period_s: float = 1e-3, margin_m: float = 0.0
+    ) -> kinematics.StrokeReport:
+        """Stroke report of the whole trajectory sampled every ``sample_period_s``."""
+        n = int(np.ceil(self.duration_s / sample_period_s)) + 1
+        t = np.linspace(0.0, self.duration_s, n)
+        return kinematics.check_stroke(self.delta_l(t), self.geometry, time_s=t, margin_m=margin_m)
+
+    def check_or_raise(self, sample_period_s: float = 1e-3) -> None:
+        """Raise :class:`kinematics.StrokeError` if any cylinder leaves [0, stroke]."""
+        self.check(sample_period_s).raise_if_violated()
+
+
+PAPER_CASES: dict[int, tuple[float, float, float]] = {
+    1: (0.03, np.radians(1.72), 0.15 * np.pi),
+    2: (0.06, np.radians(3.44), 0.525 * np.pi),
+}
+"""case → (linear amplitude m, angular amplitude rad, ω rad/s) of Section 4.2."""
+
+
+def paper_sine(linear_m: float, angular_rad: float, omega_rad_s: float) -> Sine:
+    """The same sinusoid on all six inputs: x = y = z − z_mid = a sin ωt', φ = γ = θ = b sin ωt'."""
+    return Sine((linear_m,) * 3 + (angular_rad,) * 3, (omega_rad_s,) * 6)
+
+
+def paper_case(case: int, duration_s: float = 20.0, geometry: Geometry | None = None) -> Trajectory:
+    """The paper's case 1 (low amplitude and frequency) or 2 (high), Section 4.2."""
+    if case not in PAPER_CASES:
+        raise TrajectoryError(f"case = {case!r}: the paper has cases {sorted(PAPER_CASES)}")
+    return Trajectory(
+        components=(paper_sine(*PAPER_CASES[case]),),
+        duration_s=duration_s,
+        geometry=geometry or Geometry(),
+        name=f"paper case {case}",
+    )
+
+
+def trajectory_to_dict(traj: Trajectory) -> dict:
+    """A JSON-ready description of ``traj`` (read back by :func:`trajectory_from_dict`)."""
+    from stewart_pin.params import to_dict
+
+    comps = []
+    for c in traj.components:
+        kind = type(c).__name__
+        comps.append(
+            {
+                "type": kind,
+                **{f: list(v) if isinstance(v, tuple) else v for f, v in c.__dict__.items()},
+            }
+        )
+    return {
+        "name": traj.name,
+        "duration_s": traj.duration_s,
+        "rise_s": traj.rise_s,
+        "motion_start_s": traj.motion_start_s,
+        "components": comps,
+        "geometry": to_dict(traj.geometry),
+    }
+
+
+def trajectory_from_dict(data: dict) -> Trajectory:
+    """Inverse of :func:`trajectory_to_dict`; unknown component types raise TrajectoryError."""
+    from stewart_pin.params import from_dict
+
+    kinds = {"Sine": Sine, "Chirp": Chirp}
+    comps = []
+    for c in data.get("components", []):
+        c = dict(c)
+        kind = c.pop("type")
+        if kind not in kinds:
+            raise TrajectoryError(
+                f"unknown trajectory component type {kind!r}; known: {sorted(kinds)}"
+            )
+        comps.append(kinds[kind](**c))
+    return Trajectory(
+        components=tuple(comps),
+        duration_s=float(data["duration_s"]),
+        rise_s=float(data.get("rise_s", 3.0)),
+        motion_start_s=float(data.get("motion_start_s", 5.0)),
+        geometry=from_dict(Geometry, data["geometry"]) if "geometry" in data else Geometry(),
+        name=str(data.get("name", "custom")),
+    )
