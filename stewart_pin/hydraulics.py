@@ -61,6 +61,7 @@ __all__ = [
     "spool_acceleration",
     "effective_bulk_modulus",
     "relief_flow",
+    "supply_pressure_rate",
     "chamber_volumes",
     "pressure_rates",
     "damping_flow",
@@ -86,6 +87,20 @@ class ActuatorParams:
     supply_pressure_pa: float = 14e6
     """p_S, gauge.  14 MPa (140 bar) is a common industrial supply for servo axes; the
     rough model in REFERENCE.md uses it.  (calibrated, 7–21 MPa plausible)"""
+    pump_max_flow_m3s: float = 150.0 / 60000
+    """Q_pump: maximum flow of the pressure-compensated pump, 150 L/min (a 37 kW power
+    unit at 14 MPa).  The six legs draw up to ~170 L/min at the peaks of the paper's
+    case 2 and of the rise, so the supply sags a little there and the accumulator carries
+    the difference; in case 1 they draw < 30 L/min and the supply stays at its setting."""
+    pump_regulation_pa: float = 0.5e6
+    """Δp_reg: the pump's flow falls linearly from Q_pump to zero over this band below
+    ``supply_pressure_pa`` (the compensator's regulation band)."""
+    accumulator_capacitance_m3_per_pa: float = 1.5e-10
+    """C_S = dV/dp of the supply accumulator and lines at the supply setting: a 4 L
+    bladder accumulator precharged to 9 MPa holds 2.6 L of gas at 14 MPa, and
+    adiabatically dV/dp = V / (1.4 p) = 1.3e-10 m³/Pa; lines and hoses add the rest."""
+    ideal_supply: bool = False
+    """True: the supply stays at ``supply_pressure_pa`` whatever the flow (no pump limit)."""
     tank_pressure_pa: float = 0.2e6
     """p_T, gauge: return-line back pressure (filter and cooler), 1–3 bar typical."""
     piston_diameter_m: float = 0.080
@@ -107,10 +122,10 @@ class ActuatorParams:
     1.4–1.6 GPa.  (calibrated)"""
     rated_current_ma: float = 40.0
     """Rated valve current (the paper's Table 1): full spool opening, PID saturation."""
-    rated_flow_m3s: float = 36.0 / 60000
-    """Q_rated: flow at rated current and ``rated_pressure_drop_pa``, 36 L/min (servo
+    rated_flow_m3s: float = 40.0 / 60000
+    """Q_rated: flow at rated current and ``rated_pressure_drop_pa``, 40 L/min (servo
     valves of the Moog D633/D634 class are rated 5–100 L/min).  With 80/45 mm it gives
-    0.20 m/s no-load extension at 40 mA, i.e. a loop gain of 40 1/s at kp = 8000, which
+    0.23 m/s no-load extension at 40 mA, i.e. a loop gain of 46 1/s at kp = 8000, which
     lands the paper's PID errors.  (calibrated)"""
     rated_pressure_drop_pa: float = 3.5e6
     """Δp at which ``rated_flow_m3s`` is quoted: 35 bar per metering edge (70 bar over
@@ -134,11 +149,14 @@ class ActuatorParams:
     (which would give a steady position error).  Needed: with seal leakage alone the
     platform's sway and yaw modes (~19 Hz, the legs are steep) have ζ < 0.01 and P control
     is stable only for a loop gain K < 2 ζ ω ≈ 2 1/s; the network's leakage pole
-    4 β C_d / V_t must exceed K (56 1/s at kp = 8000, 77 1/s at 11000).  (calibrated)"""
-    damping_time_constant_s: float = 0.05
+    4 β C_d / V_t must exceed K (46 1/s at kp = 8000, 63 1/s at 11000).  (calibrated)"""
+    damping_time_constant_s: float = 0.5
     """τ_d of the damping network (accumulator compliance / orifice conductance): the
-    network acts as a leak C_d above 1/τ_d = 20 rad/s (the 19 Hz modes) and is closed
-    at the trajectories' frequencies (0.5–1.7 rad/s)."""
+    network acts as the leak C_d above 1/τ_d = 2 rad/s and is nearly closed at the
+    paper's case-1 frequency (0.47 rad/s).  It also softens the legs under the
+    fluctuating loads of case 2 (1.65 rad/s and harmonics), which is how the calibrated
+    model gets the paper's larger errors on the lightly moving cylinders there.
+    (calibrated, 0.05–1 s plausible)"""
     external_leakage_m3_per_s_pa: float = 1e-15
     """C_e, leakage past the rod seal to the outside (near zero for modern seals)."""
     viscous_friction_ns_per_m: float = 2000.0
@@ -184,6 +202,9 @@ class ActuatorParams:
             "coulomb_velocity_m_s",
             "cavitation_knee_pa",
             "damping_time_constant_s",
+            "pump_max_flow_m3s",
+            "pump_regulation_pa",
+            "accumulator_capacitance_m3_per_pa",
             "relief_flow_gain_m3_per_s_pa",
             "end_stop_stiffness_n_per_m",
         )
@@ -276,6 +297,10 @@ class ActuatorParams:
         out[P_WV] = 2 * math.pi * self.valve_frequency_hz
         out[P_ZV] = self.valve_damping
         out[P_CI] = self.internal_leakage_m3_per_s_pa
+        out[P_QPUMP] = self.pump_max_flow_m3s
+        out[P_DPREG] = self.pump_regulation_pa
+        out[P_CSUP] = self.accumulator_capacitance_m3_per_pa
+        out[P_IDEAL] = 1.0 if self.ideal_supply else 0.0
         out[P_CD] = self.damping_orifice_m3_per_s_pa
         out[P_TAUD] = self.damping_time_constant_s
         out[P_CE] = self.external_leakage_m3_per_s_pa
@@ -319,8 +344,12 @@ class ActuatorParams:
     P_STROKE,
     P_CD,
     P_TAUD,
-) = range(26)
-_N_PACKED = 26
+    P_QPUMP,
+    P_DPREG,
+    P_CSUP,
+    P_IDEAL,
+) = range(30)
+_N_PACKED = 30
 
 
 @njit(cache=True)
@@ -331,17 +360,13 @@ def _signed_sqrt(dp, p_lam):
 
 # ---------------------------------------------------------------- scalar kernels (one cylinder)
 @njit(cache=True, inline="always")
-def valve_flow_1(x, pa, pb, pk):
-    """(Q_A, Q_B) of one valve: flows into chambers A and B, m³/s."""
+def valve_flow_1(x, pa, pb, ps, pk):
+    """(Q_A, Q_B) of one valve at supply pressure ``ps``: flows into chambers A and B, m³/s."""
     kv = pk[P_KV]
     lam = pk[P_PLAM]
     if x >= 0.0:
-        return kv * x * _signed_sqrt(pk[P_SUPPLY] - pa, lam), -kv * x * _signed_sqrt(
-            pb - pk[P_TANK], lam
-        )
-    return kv * x * _signed_sqrt(pa - pk[P_TANK], lam), -kv * x * _signed_sqrt(
-        pk[P_SUPPLY] - pb, lam
-    )
+        return kv * x * _signed_sqrt(ps - pa, lam), -kv * x * _signed_sqrt(pb - pk[P_TANK], lam)
+    return kv * x * _signed_sqrt(pa - pk[P_TANK], lam), -kv * x * _signed_sqrt(ps - pb, lam)
 
 
 @njit(cache=True, inline="always")
@@ -422,18 +447,39 @@ def actuator_force_1(y, v, pa, pb, pk):
     )
 
 
+@njit(cache=True, inline="always")
+def supply_draw_1(x, qa, qb):
+    """Flow one valve takes from the supply port (m³/s): through P→A or P→B."""
+    return qa if x >= 0.0 else qb
+
+
+@njit(cache=True)
+def supply_pressure_rate(p_s, draw, pk):
+    """ṗ_S (Pa/s) of the supply: pump flow minus the valves' draw, over the accumulator.
+
+    ``draw`` is the total flow the six valves take from the supply (m³/s).  The
+    pressure-compensated pump delivers ``Q_pump · clip((p_set − p_S) / Δp_reg, 0, 1)``;
+    above the relief setting the supply relief opens.  Zero with an ideal supply.
+    """
+    if pk[P_IDEAL] > 0.5:
+        return 0.0
+    frac = (pk[P_SUPPLY] - p_s) / pk[P_DPREG]
+    frac = min(max(frac, 0.0), 1.0)
+    return (pk[P_QPUMP] * frac - draw - relief_flow(p_s, pk)) / pk[P_CSUP]
+
+
 # ---------------------------------------------------------------- array wrappers (six cylinders)
 @njit(cache=True)
-def valve_flows(spool, p_a, p_b, pk):
+def valve_flows(spool, p_a, p_b, p_s, pk):
     """Flows (Q_A, Q_B) into chambers A and B through the four-way valves, m³/s.
 
-    ``spool`` is the normalised spool position (+1 full opening P→A, B→T); pressures in Pa.
-    Arrays of one shape (e.g. (6,)).
+    ``spool`` is the normalised spool position (+1 full opening P→A, B→T); pressures in Pa
+    (arrays of one shape, e.g. (6,)); ``p_s`` the supply pressure (scalar, Pa).
     """
     q_a = np.empty_like(spool)
     q_b = np.empty_like(spool)
     for i in range(spool.size):
-        q_a.flat[i], q_b.flat[i] = valve_flow_1(spool.flat[i], p_a.flat[i], p_b.flat[i], pk)
+        q_a.flat[i], q_b.flat[i] = valve_flow_1(spool.flat[i], p_a.flat[i], p_b.flat[i], p_s, pk)
     return q_a, q_b
 
 

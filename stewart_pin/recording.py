@@ -9,7 +9,7 @@ Signals (N samples every ``record_period_s``; (N, 6) unless noted), SI units:
 
 ``t_s`` (N,), ``reference_delta_l_m``, ``delta_l_m``, ``velocity_m_s`` (piston ΔL̇),
 ``error_m`` (reference − actual), ``current_ma`` (valve current held by the PID),
-``spool`` (normalised), ``p_a_pa``, ``p_b_pa`` (chamber pressures, gauge),
+``spool`` (normalised), ``p_a_pa``, ``p_b_pa`` (chamber pressures, gauge), ``p_s_pa`` (N,) (supply pressure),
 ``q_a_m3s``, ``q_b_m3s`` (valve flows into the piston-side and rod-side chambers),
 ``force_n`` (net actuator force on the leg), ``end_stop_force_n``, ``pose`` and
 ``twist`` of the platform.
@@ -35,6 +35,7 @@ SIGNALS = (
     "spool",
     "p_a_pa",
     "p_b_pa",
+    "p_s_pa",
     "q_a_m3s",
     "q_b_m3s",
     "force_n",
@@ -57,6 +58,7 @@ class Recording:
     spool: np.ndarray
     p_a_pa: np.ndarray
     p_b_pa: np.ndarray
+    p_s_pa: np.ndarray
     q_a_m3s: np.ndarray
     q_b_m3s: np.ndarray
     force_n: np.ndarray
@@ -68,7 +70,7 @@ class Recording:
 
     @classmethod
     def from_states(cls, t, states, currents, sim) -> Recording:
-        """Build from the simulator's raw state samples (N, 42) and held currents (N, 6)."""
+        """Build from the simulator's raw state samples (N, 43) and held currents (N, 6)."""
         from stewart_pin import sim_kernels as K
         from stewart_pin.params import to_dict
         from stewart_pin.trajectories import trajectory_to_dict
@@ -100,6 +102,7 @@ class Recording:
             spool=states[:, 12:18].copy(),
             p_a_pa=states[:, 24:30].copy(),
             p_b_pa=states[:, 30:36].copy(),
+            p_s_pa=states[:, 42].copy(),
             q_a_m3s=qa,
             q_b_m3s=qb,
             force_n=force,

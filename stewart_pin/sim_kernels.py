@@ -1,6 +1,6 @@
 """Compiled (numba) right-hand side and fixed-step integrator of the coupled simulator.
 
-State vector (42 floats), SI units::
+State vector (43 floats), SI units::
 
     [0:6]   pose      (x, y, z, φ, γ, θ) of the platform, m and rad
     [6:12]  twist     (v, ω) of the platform origin, base frame, m/s and rad/s
@@ -9,6 +9,7 @@ State vector (42 floats), SI units::
     [24:30] p_a       piston-side chamber pressures, Pa (gauge)
     [30:36] p_b       rod-side chamber pressures, Pa (gauge)
     [36:42] p_d       damping-network states (pressure difference it has followed), Pa
+    [42]    p_s       supply pressure (pump and accumulator), Pa (gauge)
 
 The legs are rebuilt from the pose by the closed-form inverse kinematics, so the six
 loop closures hold exactly.  The platform's equations are
@@ -33,12 +34,14 @@ from stewart_pin.hydraulics import (
     end_stop_force,
     pressure_rates_1,
     spool_acceleration_1,
+    supply_draw_1,
+    supply_pressure_rate,
     valve_flow_1,
     valve_flows,
 )
 from stewart_pin.pid import pid_update_1
 
-N_STATE = 42
+N_STATE = 43
 GRAVITY = 9.81
 
 
@@ -175,7 +178,7 @@ def _cholesky_solve(a, b):
 def rhs_into(
     state, current, m_extra, h_extra, use_platform, pk, base, plat, leg0, pp, out, mm, jac, work
 ):
-    """Time derivative of the 42-state vector written into ``out`` (no allocation).
+    """Time derivative of the 43-state vector written into ``out`` (no allocation).
 
     ``mm`` (6, 6), ``jac`` (6, 6) and ``work`` (6,) are scratch arrays.  With
     ``use_platform`` the rigid platform's own dynamics are added to ``m_extra, h_extra``;
@@ -197,6 +200,8 @@ def rhs_into(
     r22 = cg * cf
     for k in range(6):
         work[k] = 0.0
+    p_s = state[42]
+    draw = 0.0
     for i in range(6):
         bx, by, bz = plat[i, 0], plat[i, 1], plat[i, 2]
         ax = r00 * bx + r01 * by + r02 * bz
@@ -229,7 +234,8 @@ def rhs_into(
         work[4] += j4 * force
         work[5] += j5 * force
         spool, spool_rate = state[12 + i], state[18 + i]
-        qa, qb = valve_flow_1(spool, pa, pb, pk)
+        qa, qb = valve_flow_1(spool, pa, pb, p_s, pk)
+        draw += supply_draw_1(spool, qa, qb)
         qd, dpd = damping_flow_1(pa, pb, pd, pk)
         dpa, dpb = pressure_rates_1(dl, v, pa, pb, qa, qb, qd, pk)
         out[12 + i] = spool_rate
@@ -237,6 +243,7 @@ def rhs_into(
         out[24 + i] = dpa
         out[30 + i] = dpb
         out[36 + i] = dpd
+    out[42] = supply_pressure_rate(p_s, draw, pk)
     for a in range(6):
         for b in range(6):
             mm[a, b] = m_extra[a, b]
@@ -316,7 +323,7 @@ def rhs_into(
 
 @njit(cache=True)
 def rhs(state, current, m_extra, h_extra, use_platform, pk, base, plat, leg0, plat_params):
-    """Time derivative of the 42-state vector (allocating wrapper of :func:`rhs_into`)."""
+    """Time derivative of the 43-state vector (allocating wrapper of :func:`rhs_into`)."""
     out = np.empty(N_STATE)
     ok = rhs_into(
         state,
@@ -490,7 +497,7 @@ def outputs(states, currents, pk, base, plat, leg0):
         d, r, _ = legs(s[0:6], s[6:12], base, plat, leg0)
         dl[k], dlr[k] = d, r
         force[k] = actuator_force(d, r, s[24:30], s[30:36], pk)
-        a, b = valve_flows(s[12:18], s[24:30], s[30:36], pk)
+        a, b = valve_flows(s[12:18], s[24:30], s[30:36], s[42], pk)
         qa[k], qb[k] = a, b
         stop[k] = end_stop_force(d, r, pk)
     return dl, dlr, force, qa, qb, stop

@@ -226,6 +226,7 @@ class Simulator:
         state[24:30] = p
         state[30:36] = p
         state[36:42] = 0.0  # = p_A − p_B: the damping network is at rest
+        state[42] = self.actuator.supply_pressure_pa  # pump at its setting, no flow
         return state
 
     def reset(self, trajectory: Trajectory | None = None, check_stroke: bool = True) -> None:
@@ -484,9 +485,9 @@ class Simulator:
 
 
 def _state_scale(actuator: ActuatorParams) -> np.ndarray:
-    """Typical magnitudes of the 42 states, so that one atol fits all (pressures in MPa)."""
+    """Typical magnitudes of the 43 states, so that one atol fits all (pressures in MPa)."""
     scale = np.ones(K.N_STATE)
-    scale[24:42] = actuator.supply_pressure_pa
+    scale[24:43] = actuator.supply_pressure_pa
     return scale
 
 
