@@ -90,7 +90,8 @@ class Recording:
             "wall_s": float(sim.wall_s),
             "simulated_s": duration,
             "realtime_factor": duration / sim.wall_s if sim.wall_s > 0 else float("inf"),
-            "end_stop_contact": bool(np.any(stop != 0)),
+            "end_stop_contact": bool(sim.end_stop_contact),
+            "end_stop_first_contact_s": sim.end_stop_first_contact_s,
         }
         rec = cls(
             t_s=np.asarray(t, float),

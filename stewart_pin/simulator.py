@@ -59,6 +59,13 @@ from stewart_pin.trajectories import Trajectory, paper_case
 __all__ = ["SimulationError", "SimulatorConfig", "Simulator", "simulate", "simulate_reference"]
 
 
+END_STOP_CONTACT_M = 1e-5
+"""Penetration of an end stop (m) counted as contact (a piston resting on its stop at
+ΔL = 0 under load sits a few µm in)."""
+END_STOP_FAILURE_M = 0.02
+"""Penetration (m) at which the end-stop model is no longer credible: SimulationError."""
+
+
 class SimulationError(RuntimeError):
     """The integration failed; ``time_s`` and ``cause`` say where and why."""
 
@@ -93,8 +100,9 @@ class SimulatorConfig:
     pid_period_s: float = 0.02
     """PID sample period, s (its output is held in between).  0.02 s reproduces the paper:
     with a 0.02 s sample time the paper's kp = 8000 lands on its errors (see README)."""
-    substep_s: float = 2.5e-4
-    """RK4 step, s (convergence study: halving it changes the errors by < 1 %)."""
+    substep_s: float = 5e-4
+    """RK4 step, s.  Convergence study (case 2, PID): halving it changes each cylinder's
+    max error by < 1e-5 relative and the error trace by < 0.05 µm."""
     mechanics_period_s: float = 0.02
     """Refresh period of the legs' share of the closed-chain dynamics, s."""
     record_period_s: float = 1e-3
@@ -251,6 +259,8 @@ class Simulator:
         self._refresh_mechanics()
         self._update_outputs()
         self.end_stop_contact = False
+        """Whether a piston has gone more than END_STOP_CONTACT_M into an end stop."""
+        self.end_stop_first_contact_s = None
         self.wall_s = 0.0
         self._buf = _Buffers()
         if self.record:
@@ -441,13 +451,15 @@ class Simulator:
         dl, _, _ = K.legs(s[0:6], s[6:12], self._base, self._plat, self._leg0)
         stroke = self.geometry.stroke_m
         penetration = max(-dl.min(), dl.max() - stroke)
-        if penetration > 0:
+        if penetration > END_STOP_CONTACT_M and not self.end_stop_contact:
             self.end_stop_contact = True
-        if penetration > 0.02:
+            self.end_stop_first_contact_s = self.t_s
+        if penetration > END_STOP_FAILURE_M:
             i = int(np.argmax(np.maximum(-dl, dl - stroke)))
             raise SimulationError(
                 self.t_s,
-                f"cylinder {i + 1} is {penetration * 1e3:.1f} mm through its end stop (ΔL = {dl[i]:.4f} m)",
+                f"cylinder {i + 1} is {penetration * 1e3:.1f} mm through its end stop (ΔL = {dl[i]:.4f} m, "
+                f"limit {END_STOP_FAILURE_M * 1e3:.0f} mm)",
             )
 
     # ------------------------------------------------------------------ results
