@@ -414,8 +414,8 @@ class Simulator:
             t0 = block * self._block_s
             first = block * self._substeps
             k0, k1 = first // self._rec_every + 1, (first + self._substeps) // self._rec_every
-            t_eval = np.arange(k0, k1 + 1) * c.record_period_s
             t_end = t0 + self._block_s
+            t_eval = np.clip(np.arange(k0, k1 + 1) * c.record_period_s, t0, t_end)
             grid = (
                 t_eval
                 if len(t_eval) and abs(t_eval[-1] - t_end) < 1e-12

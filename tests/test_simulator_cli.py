@@ -1,0 +1,101 @@
+"""`stewart-pin simulate` end to end on a short run."""
+
+import json
+
+import numpy as np
+
+from stewart_pin import cli
+from stewart_pin.recording import Recording
+
+
+def test_simulate_writes_run_metrics_and_figures(tmp_path):
+    out = tmp_path / "run"
+    rc = cli.main(
+        [
+            "simulate",
+            "--case",
+            "2",
+            "--controller",
+            "pid",
+            "--duration-s",
+            "6",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    assert rc == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in ("max_abs_error_m", "signed_peak_error_m", "rms_error_m"):
+        assert len(metrics[key]) == 6
+    assert metrics["realtime_factor"] > 1.0
+    assert metrics["max_closure_residual_m"] < 1e-12
+    rec = Recording.load(out / "run.npz")
+    np.testing.assert_allclose(metrics["max_abs_error_m"], rec.max_abs_error_m(5.0))
+    np.testing.assert_allclose(np.abs(metrics["signed_peak_error_m"]), metrics["max_abs_error_m"])
+    assert rec.t_s[-1] == 6.0
+    for name in (
+        "inputs",
+        "delta_l",
+        "errors",
+        "cylinder3_error_acceleration",
+        "cylinder3_error_velocity",
+        "cylinder3_rod_flow",
+    ):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+
+
+def test_simulate_gains_params_and_bad_input(tmp_path, capsys):
+    params = tmp_path / "p.json"
+    params.write_text(
+        json.dumps({"actuator": {"supply_pressure_pa": 16e6, "relief_pressure_pa": 20e6}})
+    )
+    out = tmp_path / "r"
+    rc = cli.main(
+        [
+            "simulate",
+            "--case",
+            "1",
+            "--kp",
+            "10000",
+            "--ki",
+            "0",
+            "--kd",
+            "0",
+            "--duration-s",
+            "5.5",
+            "--params",
+            str(params),
+            "--out",
+            str(out),
+            "--no-plots",
+            "--no-progress",
+        ]
+    )
+    assert rc == 0
+    rec = Recording.load(out / "run.npz")
+    assert rec.config["actuator"]["supply_pressure_pa"] == 16e6
+    assert rec.config["gains"]["kp"] == [10000.0] * 6
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"actuator": {"bulk_modulus_pa": -1}}))
+    assert cli.main(["simulate", "--params", str(bad), "--out", str(out), "--no-progress"]) == 2
+    assert "bulk_modulus_pa" in capsys.readouterr().err
+    traj = tmp_path / "t.json"
+    traj.write_text(
+        json.dumps(
+            {
+                "components": [
+                    {
+                        "type": "Sine",
+                        "amplitude": [0.09, 0.09, 0.09, 0.07, 0.07, 0.07],
+                        "frequency_rad_s": [1.65] * 6,
+                    }
+                ],
+                "duration_s": 12.0,
+            }
+        )
+    )
+    assert (
+        cli.main(["simulate", "--trajectory", str(traj), "--out", str(out), "--no-progress"]) == 2
+    )
+    assert "leaves the stroke" in capsys.readouterr().err
