@@ -106,10 +106,21 @@ class RewardConfig:
     """Threshold on |e_m e_n|, m^2 (paper: 8e-6)."""
     k_t: float = 100.0
     """Over-travel penalty when isDone fires (paper: 100)."""
+    error_weights: tuple[float, ...] = (1.0,) * 6
+    """Per-cylinder weights w_i: the reward sees w_i e_i instead of e_i (the paper: all 1).
+    Weights of 1 / (each cylinder's PID peak error) make the reward care about every
+    cylinder's error relative to its own baseline, as the per-cylinder bars do."""
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "error_weights", tuple(float(w) for w in self.error_weights))
+        if len(self.error_weights) != 6 or not all(
+            w >= 0 and np.isfinite(w) for w in self.error_weights
+        ):
+            raise ValueError(
+                f"RewardConfig.error_weights = {self.error_weights} must be six finite values >= 0"
+            )
         for name, value in asdict(self).items():
-            if not (value >= 0 and np.isfinite(value)):
+            if name != "error_weights" and not (value >= 0 and np.isfinite(value)):
                 raise ValueError(f"RewardConfig.{name} = {value!r} must be finite and >= 0")
 
 
@@ -123,7 +134,8 @@ def thresholded(x: np.ndarray, threshold: float, k_below: float, k_above: float)
 
 def reward_terms(error_m: np.ndarray, done: bool, cfg: RewardConfig) -> dict[str, float]:
     """The four reward terms for six position errors (m); their sum is the step reward."""
-    e2 = np.asarray(error_m, dtype=float) ** 2
+    error_m = np.asarray(error_m, dtype=float) * np.asarray(cfg.error_weights)
+    e2 = error_m**2
     coupling = np.abs(error_m[_PAIRS[0]] * error_m[_PAIRS[1]])
     return {
         "position": float(

@@ -84,11 +84,25 @@ def main(argv: list[str]) -> int:
 
 
 def write_simulate_outputs(rec, out: Path, motion_start_s: float) -> None:
-    """The recording and the figures ``stewart-pin simulate`` writes, by its own functions."""
-    rec.save(out / "recording.npz")
-    from stewart_pin import plots
+    """The recording and the figures ``stewart-pin simulate`` writes, by its own functions.
 
-    plots.plot_run(rec, out, start_s=motion_start_s)
+    ``run.npz`` is the name ``simulate`` uses; ``recording.npz`` (a hard link to it) is
+    the name ``stewart-pin view --run DIR`` looks for.
+    """
+    import os
+
+    from stewart_pin.plots import plot_run
+
+    path = rec.save(out / "run.npz")
+    alias = out / "recording.npz"
+    alias.unlink(missing_ok=True)
+    try:
+        os.link(path, alias)
+    except OSError:
+        import shutil
+
+        shutil.copy2(path, alias)
+    plot_run(rec, out, start_s=motion_start_s)
 
 
 if __name__ == "__main__":

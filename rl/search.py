@@ -8,8 +8,10 @@ bars are about. A run that fails or leaves the stroke scores +inf.
 Search, in three stages, every candidate a full deterministic run of the env:
 
 1. uniform gains on all six cylinders: kp on a grid of ``kp_points`` over the box with
-   the paper's ki = kd = 0.1;
-2. at the best kp, uniform (ki, kd) on the grid ``ki_grid`` x ``kd_grid``;
+   the paper's ki = kd = 0.1, the paper's PID itself, then the "separable" guess that gives each cylinder the kp
+   that was best for its own error (the cylinders are coupled, so it is scored too);
+2. at the best kp so found, uniform (ki, kd) on the grid ``ki_grid`` x ``kd_grid``, and
+   again the separable pick per cylinder;
 3. per-cylinder coordinate descent on kp, ki and kd (each gain of each cylinder in turn
    moved by +-step, steps halved when no move helps) until ``refine_evaluations`` runs
    are spent.
@@ -69,9 +71,16 @@ def best_fixed_gains(
     evaluations: list[dict] = []
     cache: dict[tuple, tuple[float, np.ndarray]] = {}
 
+    def key_of(kp, ki, kd) -> tuple:
+        g = [np.broadcast_to(np.asarray(v, float), (6,)) for v in (kp, ki, kd)]
+        return tuple(np.round(np.concatenate(g), 6))
+
+    def cache_errors(kp, ki, kd) -> np.ndarray:
+        return cache[key_of(kp, ki, kd)][1]
+
     def score(kp, ki, kd) -> float:
         kp, ki, kd = (np.broadcast_to(np.asarray(g, float), (6,)).copy() for g in (kp, ki, kd))
-        key = tuple(np.round(np.concatenate([kp, ki, kd]), 6))
+        key = key_of(kp, ki, kd)
         if key in cache:
             return cache[key][0]
         ro = fixed_gains_rollout(env, kp, ki, kd)
@@ -94,19 +103,35 @@ def best_fixed_gains(
             progress(f"search {len(evaluations)}: worst ratio {value:.4f}")
         return value
 
-    # stage 1: uniform kp
+    # stage 1: uniform kp grid; then the separable guess (each cylinder's own best kp)
     kps = np.linspace(box.kp[0], box.kp[1], config.kp_points)
-    scores = [score(kp, 0.1, 0.1) for kp in kps]
-    kp = np.full(6, kps[int(np.argmin(scores))])
-    # stage 2: uniform ki, kd at that kp
-    best = (min(scores), 0.1, 0.1)
-    for ki in config.ki_grid:
-        for kd in config.kd_grid:
-            s = score(kp, ki, kd)
-            if s < best[0]:
-                best = (s, ki, kd)
-    gains = np.stack([kp, np.full(6, best[1]), np.full(6, best[2])])  # (3, 6)
-    current = best[0]
+    ratios = []
+    for kp in kps:
+        score(kp, 0.1, 0.1)
+        ratios.append(cache_errors(np.full(6, kp), np.full(6, 0.1), np.full(6, 0.1)) / base)
+    candidates = [np.stack([np.full(6, kp), np.full(6, 0.1), np.full(6, 0.1)]) for kp in kps]
+    # the paper's PID itself is a candidate: the best fixed gains are never worse than it
+    candidates.append(np.stack([np.full(6, 8000.0), np.full(6, 0.1), np.full(6, 0.1)]))
+    score(*candidates[-1])
+    separable_kp = kps[np.argmin(np.array(ratios), axis=0)]
+    candidates.append(np.stack([separable_kp, np.full(6, 0.1), np.full(6, 0.1)]))
+    score(*candidates[-1])
+    gains = min(candidates, key=lambda g: score(*g))
+    # stage 2: uniform (ki, kd) grid at those kp; then again each cylinder's own best pair
+    grid = [(ki, kd) for ki in config.ki_grid for kd in config.kd_grid]
+    ratios = []
+    candidates = [gains]
+    for ki, kd in grid:
+        trial = np.stack([gains[0], np.full(6, ki), np.full(6, kd)])
+        score(*trial)
+        candidates.append(trial)
+        ratios.append(cache_errors(*trial) / base)
+    pick = np.argmin(np.array(ratios), axis=0)
+    separable = np.stack([gains[0], [grid[j][0] for j in pick], [grid[j][1] for j in pick]])
+    score(*separable)
+    candidates.append(separable)
+    gains = min(candidates, key=lambda g: score(*g))
+    current = score(*gains)
     # stage 3: per-cylinder coordinate descent
     steps = np.array(config.initial_steps, dtype=float)
     lows = np.array([box.kp[0], box.ki[0], box.kd[0]])

@@ -25,7 +25,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import tyro
@@ -81,6 +81,10 @@ class Args:
     """Length of the case's trajectory, s (evaluations run to its end)."""
     seed: int = 0
     """Seeds the learner (networks, replay sampling, noise) and the env resets."""
+    error_scale_m: float | None = None
+    """Errors of this size map to 1 in the observation, and error integrals of this times
+    1 s; None: the order of the paper's PID peak error of the case (0.5 mm for case 1,
+    5 mm for case 2), so the observations are O(1) in both cases."""
     ddpg: DDPGConfig = field(default_factory=fast_ddpg)
     """Learner settings (the paper's Table 2 values are DDPGConfig's own defaults)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -89,6 +93,14 @@ class Args:
     """The untrained policy starts at these (kp, ki, kd) on every cylinder (the paper's PID),
     each normalised action clipped to [-0.98, 0.98] so tanh is not saturated (ki and kd
     then start at 8 and 4); ignored if --ddpg.initial-action is given; None: box centre."""
+    reward_weights: Literal["paper", "pid"] = "paper"
+    """'paper': the reward as printed (all cylinders weighted 1); 'pid': per-cylinder error
+    weights w_i = sqrt(e_threshold_m2) / e_pid,i from the PID baseline's peak errors, which
+    puts the paper's 2.83 mm threshold of every cylinder at that cylinder's PID peak: the
+    reward then rewards each cylinder for being below its baseline peak and penalises it
+    above, in both cases (case 1's errors, 0.06-0.7 mm, otherwise sit far below the
+    threshold where the reward is nearly flat) and for cylinder 5, whose errors are 5-10x
+    smaller than the others'. RewardConfig.error_weights; the metric and plant are unchanged."""
     eval_every: int = 5
     """Deterministic evaluation over the whole trajectory every this many episodes (0: never)."""
     save_replay: bool = True
@@ -103,12 +115,18 @@ class Args:
     """No progress bar."""
 
 
+ERROR_SCALE_M = {1: 5e-4, 2: 5e-3}
+"""Order of the paper's PID peak error per case (Section 4.2: 0.45 mm and 5.3 mm)."""
+
+
 def env_kwargs(args: Args) -> dict[str, Any]:
+    scale = args.error_scale_m or ERROR_SCALE_M.get(args.case, 5e-3)
     return {
         "case": args.case,
         "duration_s": args.duration_s,
         "agent_start_s": args.agent_start_s,
         "reward": dataclasses.asdict(args.reward),
+        "obs_scales": {"error_scale_m": scale, "integral_scale_ms": scale},
     }
 
 
@@ -196,15 +214,21 @@ def train(args: Args, command: str = "") -> int:
     run_dir = args.run_dir or Path("runs") / f"case{args.case}-seed{args.seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, policy_path = run_dir / "checkpoint.pt", run_dir / "policy.pt"
+    eval_env = make_env(args, evaluation=True)
+    motion_start = eval_env.trajectory.motion_start_s
+    baseline = fixed_gains_rollout(eval_env, *eval_env.warmup_gains).max_abs_error_m(motion_start)
+    if args.reward_weights == "pid":
+        weights = tuple((np.sqrt(args.reward.e_threshold_m2) / baseline).tolist())
+        args = dataclasses.replace(
+            args, reward=dataclasses.replace(args.reward, error_weights=weights)
+        )
     config = {
         "command": command,
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs(args),
         "args": args_to_dict(args),
     }
-
     env = make_env(args)
-    eval_env = make_env(args, evaluation=True)
     ddpg_config = dataclasses.replace(args.ddpg, seed=args.seed)
     if args.initial_gains is not None and ddpg_config.initial_action is None:
         from rl.env import action_from_gains
@@ -216,16 +240,19 @@ def train(args: Args, command: str = "") -> int:
     if ckpt_path.exists():
         agent, extra = load_agent(ckpt_path, ENV_ID, env.observation_space, env.action_space)
         wall_offset = float(extra.get("wall_s", 0.0))
-        baseline = np.asarray(extra["baseline_max_abs_error_m"])
         print(f"resuming {ckpt_path} at episode {agent.episodes} (step {agent.global_step})")
         if agent.config.to_dict() != ddpg_config.to_dict():
             print("note: the checkpoint's DDPG settings are kept; those given now are ignored")
+        if not np.allclose(extra["baseline_max_abs_error_m"], baseline, rtol=1e-9):
+            print(
+                "warning: the plant changed since the checkpoint (PID errors "
+                f"{np.round(1e3 * np.asarray(extra['baseline_max_abs_error_m']), 4)} mm then, "
+                f"{np.round(1e3 * baseline, 4)} mm now)",
+                file=sys.stderr,
+            )
     else:
         agent = DDPG(env.observation_space, env.action_space, ddpg_config)
         wall_offset = 0.0
-        baseline = fixed_gains_rollout(eval_env, *eval_env.warmup_gains).max_abs_error_m(
-            eval_env.trajectory.motion_start_s
-        )
     config["baseline_max_abs_error_m"] = baseline.tolist()
     (run_dir / "config.json").write_text(json.dumps(config, indent=2))
 
@@ -234,7 +261,6 @@ def train(args: Args, command: str = "") -> int:
     from torch.utils.tensorboard import SummaryWriter
 
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=agent.global_step)
-    motion_start = eval_env.trajectory.motion_start_s
     start = time.perf_counter()
 
     def wall() -> float:

@@ -199,3 +199,15 @@ def test_bad_config_names_the_field():
         DDPGConfig(tau=0.0)
     with pytest.raises(ValueError, match="decay_rate"):
         OUNoiseConfig(decay_rate=1.5)
+
+
+def test_initial_action_sets_the_untrained_policy():
+    env = LinearTarget()
+    start = (0.5, -0.9)
+    agent = DDPG(
+        env.observation_space, env.action_space, DDPGConfig(initial_action=start, device="cpu")
+    )
+    for s in np.random.default_rng(0).uniform(-1, 1, (20, 2)).astype(np.float32):
+        np.testing.assert_allclose(agent.policy(s), start, atol=0.02)
+    with pytest.raises(ValueError, match="initial_action"):
+        DDPGConfig(initial_action=(1.0, 0.0))
