@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from stewart_pin.hydraulics import (
+    P_STROKE,
     actuator_force,
     actuator_force_1,
     damping_flow_1,
@@ -370,6 +371,7 @@ def advance(
     rec_every,
     out_states,
     out_currents,
+    diag,
 ):
     """Advance ``n_blocks`` blocks of ``n_sub`` RK4 steps of ``dt``, sampling the PIDs.
 
@@ -380,6 +382,9 @@ def advance(
     error (m), current (mA), trapezoid error integral (m·s), last sampled error (m).
     ``gains`` (3, 6) = kp, ki, kd.  Every ``rec_every`` global substeps the state and the
     current are written to the next row of ``out_states`` / ``out_currents``.
+    ``diag`` (4,) tracks the end stops after every substep, in place: [0] the deepest
+    penetration so far (m), [1] its cylinder (0..5), [2] the global substep of the first
+    penetration beyond ``diag[3]`` (−1 while none).
     Returns (completed substeps, recorded rows); fewer substeps than ``n_blocks * n_sub``
     means the state became non-finite (it is left at the last finite state).
     """
@@ -450,6 +455,14 @@ def advance(
             for a in range(N_STATE):
                 state[a] = tmp[a]
             done += 1
+            legs_into(state, base, plat, leg0, dl)
+            for i in range(6):
+                pen = max(-dl[i], dl[i] - pk[P_STROKE])
+                if pen > diag[0]:
+                    diag[0] = pen
+                    diag[1] = i
+                if pen > diag[3] and diag[2] < 0:
+                    diag[2] = block0 * n_sub + done
             if (block0 * n_sub + done) % rec_every == 0 and row < out_states.shape[0]:
                 for a in range(N_STATE):
                     out_states[row, a] = state[a]

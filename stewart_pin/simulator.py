@@ -261,6 +261,7 @@ class Simulator:
         self.end_stop_contact = False
         """Whether a piston has gone more than END_STOP_CONTACT_M into an end stop."""
         self.end_stop_first_contact_s = None
+        self._diag = np.array([0.0, 0.0, -1.0, END_STOP_CONTACT_M])
         self.wall_s = 0.0
         self._buf = _Buffers()
         if self.record:
@@ -295,10 +296,12 @@ class Simulator:
         Defaults are the paper's fixed gains.  Raises :class:`SimulationError` on failure.
         """
         gains = np.empty((3, 6))
-        for row, (name, value, default) in enumerate(
-            (("kp", kp, PAPER_GAINS.kp), ("ki", ki, PAPER_GAINS.ki), ("kd", kd, PAPER_GAINS.kd))
-        ):
-            gains[row] = _gain(default if value is None else value, name)
+        gains[0] = PAPER_GAINS.kp if kp is None else kp
+        gains[1] = PAPER_GAINS.ki if ki is None else ki
+        gains[2] = PAPER_GAINS.kd if kd is None else kd
+        if not (np.isfinite(gains).all() and gains.min() >= 0):
+            for row, name in enumerate(("kp", "ki", "kd")):
+                _gain(gains[row], name)
         c = self.config
         if self.t_s + c.agent_step_s > self.trajectory.duration_s + 1e-9:
             raise SimulationError(
@@ -348,6 +351,7 @@ class Simulator:
                 self._rec_every,
                 out,
                 cur,
+                self._diag,
             )
             if done < n_sub_total:
                 raise SimulationError(
@@ -398,6 +402,7 @@ class Simulator:
                 self._rec_every,
                 out[:0],
                 cur[:0],
+                self._diag,
             )
             current = self._pid[3].copy()
             args = (
@@ -445,22 +450,21 @@ class Simulator:
         return f"pose {np.array2string(s[0:6], precision=4)}, p_A {np.array2string(s[24:30] / 1e6, precision=3)} MPa, p_B {np.array2string(s[30:36] / 1e6, precision=3)} MPa"
 
     def _check_state(self) -> None:
-        s = self.state
-        if not np.all(np.isfinite(s)):
-            raise SimulationError(self.t_s, f"non-finite state {self._describe()}")
-        dl, _, _ = K.legs(s[0:6], s[6:12], self._base, self._plat, self._leg0)
-        stroke = self.geometry.stroke_m
-        penetration = max(-dl.min(), dl.max() - stroke)
-        if penetration > END_STOP_CONTACT_M and not self.end_stop_contact:
+        d = self._diag
+        if d[2] >= 0 and not self.end_stop_contact:
             self.end_stop_contact = True
-            self.end_stop_first_contact_s = self.t_s
-        if penetration > END_STOP_FAILURE_M:
-            i = int(np.argmax(np.maximum(-dl, dl - stroke)))
+            self.end_stop_first_contact_s = float(d[2] * self.config.substep_s)
+        if d[0] > END_STOP_FAILURE_M:
             raise SimulationError(
                 self.t_s,
-                f"cylinder {i + 1} is {penetration * 1e3:.1f} mm through its end stop (ΔL = {dl[i]:.4f} m, "
-                f"limit {END_STOP_FAILURE_M * 1e3:.0f} mm)",
+                f"cylinder {int(d[1]) + 1} went {d[0] * 1e3:.1f} mm through its end stop "
+                f"(limit {END_STOP_FAILURE_M * 1e3:.0f} mm)",
             )
+
+    @property
+    def max_end_stop_penetration_m(self) -> float:
+        """Deepest penetration of any end stop since the reset, m (checked every substep)."""
+        return float(self._diag[0])
 
     # ------------------------------------------------------------------ results
     @property
@@ -600,6 +604,7 @@ def simulate_reference(
             1,
             empty_s,
             empty_c,
+            sim._diag,
         )
         current = sim._pid[3].copy()
         t_eval = t0 + np.arange(1, n_rec + 1) * cfg.record_period_s

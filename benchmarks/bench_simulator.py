@@ -1,0 +1,74 @@
+"""Real-time factor of the coupled simulator: case 2 under the paper's PID, one core.
+
+Production path (compiled RK4 kernel, PID inside, legs' dynamics held per agent step)
+against the naive baseline measured in the same run: a Python right-hand side calling
+Pinocchio's closed-chain dynamics at every evaluation, handed to
+``scipy.integrate.solve_ivp`` (DOP853, rtol 1e-8) — the approach the issue quotes at
+~0.5× real time.  The baseline runs a short window of the sinusoidal phase (it is slow);
+the production path runs the whole 20 s and the same window, best of ``--repeat``.
+
+Run: ``python benchmarks/bench_simulator.py`` (numba compiles on the first call; the
+warm-up run is excluded).  Pin to one core with ``taskset -c 0`` for a strict one-core figure.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import tyro
+
+from stewart_pin.model import StewartModel
+from stewart_pin.simulator import Simulator, SimulatorConfig, simulate_reference
+from stewart_pin.trajectories import Trajectory, paper_case, paper_sine
+
+
+@dataclass
+class Args:
+    duration_s: float = 20.0
+    """Production run length (the paper's case 2), s."""
+    baseline_s: float = 1.0
+    """Length of the window both paths run for the ratio (sinusoid from t = 0.1 s), s."""
+    repeat: int = 3
+    """Production repetitions (best taken)."""
+
+
+def production_rtf(traj, model, repeat: int) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        sim = Simulator(traj, model=model, record=False)
+        start = time.perf_counter()
+        sim.run()
+        best = min(best, time.perf_counter() - start)
+    return traj.duration_s / best
+
+
+def main(args: Args) -> None:
+    model = StewartModel()
+    case2 = paper_case(2, duration_s=args.duration_s)
+    Simulator(paper_case(2, duration_s=0.2), model=model).run()  # numba warm-up
+    rtf = production_rtf(case2, model, args.repeat)
+    window = Trajectory(
+        (paper_sine(0.06, np.radians(3.44), 0.525 * np.pi),),
+        duration_s=args.baseline_s,
+        rise_s=0.0,
+        motion_start_s=0.1,
+    )
+    rtf_window = production_rtf(window, model, args.repeat)
+    start = time.perf_counter()
+    simulate_reference(window, rtol=1e-8, atol=1e-10, model=model)
+    baseline = args.baseline_s / (time.perf_counter() - start)
+    cfg = SimulatorConfig()
+    print(
+        f"production: case 2, {args.duration_s:g} s under PID: {rtf:.1f}x real time "
+        f"(RK4 {cfg.substep_s * 1e3:g} ms, PID {cfg.pid_period_s * 1e3:g} ms, mechanics {cfg.mechanics_period_s * 1e3:g} ms)"
+    )
+    print(
+        f"window of {args.baseline_s:g} s (sinusoid from mid pose): production {rtf_window:.1f}x, "
+        f"naive solve_ivp + Pinocchio every call {baseline:.2f}x; ratio {rtf_window / baseline:.0f}"
+    )
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

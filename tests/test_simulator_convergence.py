@@ -1,0 +1,49 @@
+"""Convergence: refinement changes the errors by < 1 %, production within 1 µm of the reference."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from stewart_pin.model import StewartModel
+from stewart_pin.simulator import Simulator, SimulatorConfig, simulate_reference
+from stewart_pin.trajectories import Trajectory, paper_case, paper_sine
+
+
+@pytest.fixture(scope="module")
+def model():
+    return StewartModel()
+
+
+def max_errors(config, model, duration_s=12.0):
+    sim = Simulator(paper_case(2, duration_s=duration_s), config=config, model=model)
+    sim.run()
+    return sim.recording().max_abs_error_m()
+
+
+def test_halving_the_step_or_the_mechanics_period_changes_max_errors_by_under_1_percent(model):
+    base_cfg = SimulatorConfig()
+    base = max_errors(base_cfg, model)
+    for cfg in (
+        dataclasses.replace(base_cfg, substep_s=base_cfg.substep_s / 2),
+        dataclasses.replace(base_cfg, mechanics_period_s=base_cfg.mechanics_period_s / 2),
+    ):
+        assert np.all(np.abs(max_errors(cfg, model) - base) / base < 0.01)
+
+
+@pytest.mark.slow
+def test_production_within_1_um_of_the_tight_tolerance_reference_on_case_2(model):
+    # case 2's sinusoid from the mid pose: the reference calls Pinocchio at every RHS evaluation
+    traj = Trajectory(
+        (paper_sine(0.06, np.radians(3.44), 0.525 * np.pi),),
+        duration_s=1.5,
+        rise_s=0.0,
+        motion_start_s=0.1,
+    )
+    ref = simulate_reference(traj, rtol=1e-10, atol=1e-12, model=model)
+    sim = Simulator(traj, model=model)
+    sim.run()
+    prod = sim.recording()
+    np.testing.assert_allclose(prod.t_s, ref.t_s, atol=1e-12)
+    assert np.abs(prod.error_m).max() > 1e-3  # the window has millimetre errors to compare
+    assert np.abs(prod.error_m - ref.error_m).max() < 1e-6
