@@ -1,6 +1,6 @@
 """``stewart-pin simulate``: run the coupled simulator under PID and write the run.
 
-Writes into ``--out``: ``run.npz`` (the :class:`~stewart_pin.recording.Recording` with
+Writes into ``--out``: ``recording.npz`` (the :class:`~stewart_pin.recording.Recording` with
 its full configuration), ``metrics.json`` (``max_abs_error_m``, ``signed_peak_error_m``,
 ``rms_error_m`` — six values each over t ≥ the motion start —, ``realtime_factor``,
 ``max_closure_residual_m`` and more) and the figures of :mod:`stewart_pin.plots`.
@@ -127,7 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         "ki": gains.ki.tolist(),
         "kd": gains.kd.tolist(),
     }
-    rec.save(out / "run.npz")
+    rec.save(out / "recording.npz")
     metrics = rec.metrics(start_s=traj.motion_start_s)
     metrics["gains"] = rec.config["gains"]
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))

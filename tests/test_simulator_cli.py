@@ -30,7 +30,7 @@ def test_simulate_writes_run_metrics_and_figures(tmp_path):
         assert len(metrics[key]) == 6
     assert metrics["realtime_factor"] > 1.0
     assert metrics["max_closure_residual_m"] < 1e-12
-    rec = Recording.load(out / "run.npz")
+    rec = Recording.load(out / "recording.npz")
     np.testing.assert_allclose(metrics["max_abs_error_m"], rec.max_abs_error_m(5.0))
     np.testing.assert_allclose(np.abs(metrics["signed_peak_error_m"]), metrics["max_abs_error_m"])
     assert rec.t_s[-1] == 6.0
@@ -73,7 +73,7 @@ def test_simulate_gains_params_and_bad_input(tmp_path, capsys):
         ]
     )
     assert rc == 0
-    rec = Recording.load(out / "run.npz")
+    rec = Recording.load(out / "recording.npz")
     assert rec.config["actuator"]["supply_pressure_pa"] == 16e6
     assert rec.config["gains"]["kp"] == [10000.0] * 6
     bad = tmp_path / "bad.json"
