@@ -25,12 +25,20 @@ Single-rod cylinder, chamber A (piston side, area ``A_A``) extends the rod, cham
 
     V_A = V_A0 + A_A y,                    V_B = V_B0 + A_B (stroke − y)
     ṗ_A = β_A / V_A (Q_A − A_A v − C_i (p_A − p_B) − Q_d − C_e p_A − Q_relief,A)
-    ṗ_B = β_B / V_B (Q_B + A_B v + C_i (p_A − p_B) − Q_d − C_e p_B − Q_relief,B)
+    ṗ_B = β_B / V_B (Q_B + A_B v + C_i (p_A − p_B) + Q_d − C_e p_B − Q_relief,B)
     F   = p_A A_A − p_B A_B − c_v v − F_c tanh(v / v_c) + F_stop(y, v)
 
 The transient-flow damping network carries ``Q_d = C_d (p_A − p_B − p_d)`` from A to B,
 where ``p_d`` (one state per cylinder) follows the pressure difference with time
 constant ``τ_d``: ``ṗ_d = (p_A − p_B − p_d) / τ_d``.  At rest it carries no flow.
+
+Supply: one pressure state ``p_S`` shared by the six valves, fed by a
+pressure-compensated pump and an accumulator of capacitance ``C_S``::
+
+    ṗ_S = (Q_pump clip((p_set − p_S) / Δp_reg, 0, 1) − Σ Q_P,i − Q_relief,S) / C_S
+
+where ``Q_P,i`` is the flow valve i takes from its P port (``Q_A`` for x ≥ 0, ``Q_B``
+otherwise).  ``ideal_supply=True`` holds ``p_S`` at the setting.
 
 Pressures are kept physical: below ``cavitation_pressure_pa`` the oil's effective bulk
 modulus for falling pressure vanishes (``β (1 − exp(−(p − p_cav)/p_knee))``, the

@@ -10,19 +10,23 @@ Two clocks
 
 Integration
 -----------
-Production path (``integrator="rk4"``): the 36 states of :mod:`stewart_pin.sim_kernels`
-(platform pose and twist, spools, chamber pressures) are integrated by a fixed-step
-classical Runge–Kutta scheme compiled with numba (``substep_s``, 0.25 ms by default;
-the fastest modes are the 80 Hz valve and the 60–150 Hz hydraulic–mechanical
-resonances).  The rigid platform's own dynamics are evaluated at every stage; the
+Production path (``integrator="rk4"``): the 43 states of :mod:`stewart_pin.sim_kernels`
+(platform pose and twist, spools, chamber pressures, damping networks, supply pressure)
+are integrated by a fixed-step classical Runge–Kutta scheme compiled with numba
+(``substep_s``, 0.5 ms by default; the fastest modes are the 80 Hz valve and the
+60–150 Hz hydraulic–mechanical resonances), with the PIDs sampled inside the compiled
+loop (one compiled call per agent step).  The rigid platform's own dynamics are evaluated at every stage; the
 legs' share of the closed-chain dynamics (Pinocchio's ``StewartModel.reduced_dynamics``
 minus the platform alone: leg inertia, leg gravity, Coriolis, Hooke friction) is
 refreshed every ``mechanics_period_s`` and held in between — the one approximation,
 whose effect the convergence study (``scripts/convergence_study.py``) measures.
 
 Scipy path (``integrator="scipy"``): the same compiled right-hand side and the same held
-mechanics, integrated per PID interval by ``scipy.integrate.solve_ivp`` (DOP853,
-``rtol``/``atol`` from the config).
+mechanics, integrated block by block (a block is the shorter of the PID and mechanics
+periods) by ``scipy.integrate.solve_ivp`` (DOP853, ``rtol``/``atol`` from the config).
+This and the reference path are the ``scipy.integrate`` integrations; the production
+path is the compiled RK4 because solve_ivp's Python overhead alone is slower than real
+time here (``benchmarks/bench_simulator.py``).
 
 Reference path (:func:`simulate_reference`): a Python right-hand side that calls
 Pinocchio's closed-chain ``reduced_dynamics`` at every evaluation (nothing held),
@@ -179,7 +183,9 @@ class Simulator:
 
     After every :meth:`step` the attributes ``t_s``, ``delta_l_m``, ``reference_delta_l_m``,
     ``error_m``, ``error_integral_ms``, ``current_ma`` (each (6,) but ``t_s``) hold the
-    state at the end of the step.
+    state at the end of the step: ``current_ma`` is the current the PID holds over its
+    last period, ``error_integral_ms`` the trapezoid integral of the sampled errors since
+    t = 0 (not frozen by the anti-windup; the PID's own integral is ``pid_integral_ms``).
     """
 
     def __init__(
