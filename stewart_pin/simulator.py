@@ -25,8 +25,9 @@ Scipy path (``integrator="scipy"``): the same compiled right-hand side and the s
 mechanics, integrated block by block (a block is the shorter of the PID and mechanics
 periods) by ``scipy.integrate.solve_ivp`` (DOP853, ``rtol``/``atol`` from the config).
 This and the reference path are the ``scipy.integrate`` integrations; the production
-path is the compiled RK4 because solve_ivp's Python overhead alone is slower than real
-time here (``benchmarks/bench_simulator.py``).
+path is the compiled RK4 because solve_ivp's Python stepping caps this path at ~6× real
+time (rtol 1e-8; ~9× at 1e-6) against ~100× for the compiled loop, at the same accuracy
+(``scripts/convergence_study.py``).
 
 Reference path (:func:`simulate_reference`): a Python right-hand side that calls
 Pinocchio's closed-chain ``reduced_dynamics`` at every evaluation (nothing held),
