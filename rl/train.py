@@ -8,6 +8,8 @@ A run directory holds everything about a run::
     tb/              TensorBoard event files (tensorboard --logdir RUN_DIR/tb)
     checkpoint.pt    the whole learner (networks, optimisers, replay, noise, RNGs), atomic
     policy.pt        the actor alone, for ``evaluate`` and ``compare``
+    best_policy.pt   the actor at the best evaluation (smallest per-cylinder reduction
+                     largest), the one ``--policy-out`` ships
 
 Run the same command again to continue: an existing checkpoint in the run directory is
 resumed from the end of the last finished episode (Ctrl-C or a killed process lose at most
@@ -73,10 +75,13 @@ class Args:
     """Run directory (default runs/case{case}-seed{seed}); an existing checkpoint there is resumed."""
     episodes: int = 60
     """Total episodes of the run (a resumed run continues up to this number)."""
-    episode_steps: int = 750
-    """Agent steps per training episode (0.02 s each), the env's TimeLimit."""
-    agent_start_s: float = 5.0
-    """The agent sets the gains from this time; before it the paper's PID runs (the rise)."""
+    episode_steps: int = 800
+    """Agent steps per training episode (0.02 s each), the env's TimeLimit (4 s to 20 s)."""
+    agent_start_s: float = 4.0
+    """The agent sets the gains from this time; before it the paper's PID runs the rise.
+    4 s: during the hold at mid stroke, so the switch from the PID's gains to the agent's
+    (a kick from ki times the integral built up in the rise) settles before the sinusoid
+    starts at 5 s, where the metric's window begins."""
     duration_s: float = 20.0
     """Length of the case's trajectory, s (evaluations run to its end)."""
     seed: int = 0
@@ -101,8 +106,9 @@ class Args:
     above, in both cases (case 1's errors, 0.06-0.7 mm, otherwise sit far below the
     threshold where the reward is nearly flat) and for cylinder 5, whose errors are 5-10x
     smaller than the others'. RewardConfig.error_weights; the metric and plant are unchanged."""
-    eval_every: int = 5
-    """Deterministic evaluation over the whole trajectory every this many episodes (0: never)."""
+    eval_every: int = 2
+    """Deterministic evaluation over the whole trajectory every this many episodes (0: never);
+    the best evaluated policy is kept as best_policy.pt (and shipped by --policy-out)."""
     save_replay: bool = True
     """Keep the replay buffer in the checkpoint (exact resume); off for smaller files."""
     torch_threads: int = 1
@@ -280,6 +286,9 @@ def train(args: Args, command: str = "") -> int:
         writer.add_scalar("eval/return", ro.episode_return, agent.global_step)
         return row
 
+    best_path = run_dir / "best_policy.pt"
+    best_min_reduction = max((float(r["min_reduction"]) for r in evals), default=-np.inf)
+    save_best = False
     bar = tqdm(
         total=args.episodes,
         initial=agent.episodes,
@@ -345,6 +354,9 @@ def train(args: Args, command: str = "") -> int:
                 agent.episodes % args.eval_every == 0 or agent.episodes == args.episodes
             ):
                 evals.append(evaluate())
+                if evals[-1]["min_reduction"] > best_min_reduction:
+                    best_min_reduction = evals[-1]["min_reduction"]
+                    save_best = True
                 bar.set_postfix_str(
                     f"R={result.episode_return:.3g} min_red={evals[-1]['min_reduction']:+.1%}"
                 )
@@ -360,6 +372,14 @@ def train(args: Args, command: str = "") -> int:
             }
             save_agent(ckpt_path, agent, ENV_ID, include_buffer=args.save_replay, extra=extra)
             save_policy(policy_path, agent, ENV_ID, extra=extra)
+            if save_best:
+                best_extra = {
+                    **extra,
+                    "selected_at_episode": agent.episodes,
+                    "min_reduction": best_min_reduction,
+                }
+                save_policy(best_path, agent, ENV_ID, extra=best_extra)
+                save_best = False
             writer.flush()
     except KeyboardInterrupt:
         interrupted = True
@@ -373,7 +393,12 @@ def train(args: Args, command: str = "") -> int:
         writer.close()
     if not interrupted and args.policy_out is not None and policy_path.exists():
         args.policy_out.mkdir(parents=True, exist_ok=True)
-        for name in ("policy.pt", "config.json", "progress.csv", "eval.csv"):
+        # the shipped policy is the best evaluated one (largest smallest per-cylinder
+        # reduction over the whole trajectory), the last one if there was no evaluation
+        shutil.copy2(
+            best_path if best_path.exists() else policy_path, args.policy_out / "policy.pt"
+        )
+        for name in ("config.json", "progress.csv", "eval.csv"):
             shutil.copy2(run_dir / name, args.policy_out / name)
     return 130 if interrupted else 0
 

@@ -63,9 +63,9 @@ def test_train_resume_evaluate_compare(tmp_path):
         == 0
     )
     gains = np.loadtxt(out / "gains.csv", delimiter=",", skiprows=1)
-    # the agent acts from 5 s (the rise runs under the paper's PID) to the 6 s end
-    assert gains.shape == (50, 19)
-    np.testing.assert_allclose(gains[[0, -1], 0], [5.02, 6.0])
+    # the agent acts from 4 s (the rise runs under the paper's PID) to the 6 s end
+    assert gains.shape == (100, 19)
+    np.testing.assert_allclose(gains[[0, -1], 0], [4.02, 6.0])
     assert np.all((gains[:, 1:7] >= 5000) & (gains[:, 1:7] <= 11000))
     assert (out / "run.npz").exists() and (out / "gains.png").exists()
     metrics = json.loads((out / "metrics.json").read_text())
