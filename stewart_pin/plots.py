@@ -48,11 +48,18 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def plot_run(rec: Recording, out_dir, start_s: float = 5.0, cylinder: int = 3) -> list[Path]:
+def plot_run(
+    rec: Recording,
+    out_dir,
+    start_s: float = 5.0,
+    cylinder: int = 3,
+    zoom_s: tuple[float, float] | None = (12.0, 13.2),
+) -> list[Path]:
     """Write the figures of ``rec`` into ``out_dir``; returns their paths.
 
     ``start_s`` marks the start of the sinusoidal phase (a dotted line); ``cylinder``
-    (1..6) is the one of Figures 14–16.
+    (1..6) is the one of Figures 14–16, which get a second panel over ``zoom_s`` (the
+    paper's window near 12.6 s) when the run reaches it (None: no zoom).
     """
     if not 1 <= cylinder <= 6:
         raise ValueError(f"cylinder = {cylinder!r} must be in 1..6")
@@ -114,12 +121,16 @@ def plot_run(rec: Recording, out_dir, start_s: float = 5.0, cylinder: int = 3) -
     c = cylinder - 1
     acc = error_acceleration(rec)[:, c]
     vel = error_velocity(rec)[:, c]
+    zoom = (zoom_s[0] <= t[-1]) if zoom_s is not None else False
     for name, data, label in (
         (f"cylinder{cylinder}_error_acceleration.png", acc, "acceleration of the error (m/s²)"),
         (f"cylinder{cylinder}_error_velocity.png", vel, "velocity of the error (m/s)"),
         (f"cylinder{cylinder}_rod_flow.png", rec.q_b_m3s[:, c], "rod-side flow Q_B (m³/s)"),
     ):
-        fig, ax = plt.subplots(figsize=(8, 3.8))
+        fig, axes = plt.subplots(
+            2 if zoom else 1, 1, figsize=(8, 6 if zoom else 3.8), squeeze=False
+        )
+        ax = axes[0, 0]
         ax.plot(t, data, color=_COLOURS[c], lw=0.8)
         ax.axvline(start_s, color="0.5", ls=":", lw=0.8)
         ax.set_xlabel("t (s)")
@@ -127,7 +138,19 @@ def plot_run(rec: Recording, out_dir, start_s: float = 5.0, cylinder: int = 3) -
         if np.any(w):
             ax.set_title(
                 f"{title}, cylinder {cylinder}: {label.split(' (')[0]}; t ≥ {start_s:g} s: "
-                f"[{data[w].min():.3g}, {data[w].max():.3g}]"
+                f"[{data[w].min():.3g}, {data[w].max():.3g}]",
+                fontsize=9,
+            )
+        if zoom:
+            # the paper's Figures 14–16 look at the window near t = 12.6 s
+            zw = (t >= zoom_s[0]) & (t <= zoom_s[1])
+            ax2 = axes[1, 0]
+            ax2.plot(t[zw], data[zw], color=_COLOURS[c], lw=0.9)
+            ax2.set_xlabel("t (s)")
+            ax2.set_ylabel(label)
+            ax2.set_title(
+                f"t in [{zoom_s[0]:g}, {zoom_s[1]:g}] s: [{data[zw].min():.3g}, {data[zw].max():.3g}]",
+                fontsize=9,
             )
         paths.append(_save(fig, out / name))
 
