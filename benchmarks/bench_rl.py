@@ -74,6 +74,7 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=200)
     args = parser.parse_args()
     torch.set_num_threads(1)
+    torch.set_flush_denormal(True)  # as rl.train does
 
     env_rate, sim_rate = env_steps_per_s(args.steps)
     print(f"env steps/s (StewartPID-v0, case 2):   {env_rate:8.1f}")

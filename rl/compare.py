@@ -103,6 +103,7 @@ def compare(args: Args) -> int:
     from rl.search import best_fixed_gains
 
     torch.set_num_threads(max(1, args.torch_threads))
+    torch.set_flush_denormal(True)  # denormal weights/moments slow CPU updates ~6x
     policy = args.policy or default_policy(args.case)
     if not policy.exists():
         print(

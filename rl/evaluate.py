@@ -39,6 +39,7 @@ def main(argv: list[str]) -> int:
     from rl.rollout import rollout
 
     torch.set_num_threads(max(1, args.torch_threads))
+    torch.set_flush_denormal(True)  # denormal weights/moments slow CPU updates ~6x
     policy = args.checkpoint or default_policy(args.case or 1)
     if not policy.exists():
         print(f"stewart-pin evaluate: no policy or checkpoint at {policy}", file=sys.stderr)
@@ -84,24 +85,10 @@ def main(argv: list[str]) -> int:
 
 
 def write_simulate_outputs(rec, out: Path, motion_start_s: float) -> None:
-    """The recording and the figures ``stewart-pin simulate`` writes, by its own functions.
-
-    ``run.npz`` is the name ``simulate`` uses; ``recording.npz`` (a hard link to it) is
-    the name ``stewart-pin view --run DIR`` looks for.
-    """
-    import os
-
+    """The recording and the figures ``stewart-pin simulate`` writes, by its own functions."""
     from stewart_pin.plots import plot_run
 
-    path = rec.save(out / "run.npz")
-    alias = out / "recording.npz"
-    alias.unlink(missing_ok=True)
-    try:
-        os.link(path, alias)
-    except OSError:
-        import shutil
-
-        shutil.copy2(path, alias)
+    rec.save(out / "recording.npz")
     plot_run(rec, out, start_s=motion_start_s)
 
 

@@ -217,6 +217,7 @@ def train(args: Args, command: str = "") -> int:
         print(f"stewart-pin train: --case must be 1 or 2, got {args.case}", file=sys.stderr)
         return 2
     torch.set_num_threads(max(1, args.torch_threads))
+    torch.set_flush_denormal(True)  # denormal weights/moments slow CPU updates ~6x
     run_dir = args.run_dir or Path("runs") / f"case{args.case}-seed{args.seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, policy_path = run_dir / "checkpoint.pt", run_dir / "policy.pt"

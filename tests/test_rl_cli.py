@@ -67,7 +67,7 @@ def test_train_resume_evaluate_compare(tmp_path):
     assert gains.shape == (100, 19)
     np.testing.assert_allclose(gains[[0, -1], 0], [4.02, 6.0])
     assert np.all((gains[:, 1:7] >= 5000) & (gains[:, 1:7] <= 11000))
-    assert (out / "run.npz").exists() and (out / "gains.png").exists()
+    assert (out / "recording.npz").exists() and (out / "gains.png").exists()
     metrics = json.loads((out / "metrics.json").read_text())
     assert len(metrics["max_abs_error_m"]) == 6 and metrics["failure"] is None
 
