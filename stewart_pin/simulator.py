@@ -102,9 +102,16 @@ class SimulatorConfig:
 
     agent_step_s: float = 0.02
     """The agent's (and the paper's) sample time, s; gains are held over it."""
-    pid_period_s: float = 0.02
-    """PID sample period, s (its output is held in between).  0.02 s reproduces the paper:
-    with a 0.02 s sample time the paper's kp = 8000 lands on its errors (see README)."""
+    pid_period_s: float = 0.001
+    """PID sample period, s (its output is held in between).  Default 1 ms: the reading in
+    which the paper's PID is a continuous (Simulink) block whose gains the agent updates
+    every 0.02 s.  Both readings land on the paper's PID errors (0.02 s and 1 ms differ by
+    at most 0.08 mm), but only this one reproduces the paper's DDPG-PID finding: raising
+    kp from 8000 into [9000, 11000] cuts every cylinder's error by 20–29 %.  Sampled at
+    0.02 s, the sample-and-hold delay is an error floor (the reference moves v·T before the
+    PID can react), so kp = 11000 cuts only 5–22 % and makes cylinder 5 worse.  The result
+    is converged: at the paper's gains 5 ms and 1 ms give the same errors to 1 µm
+    (``scripts/pid_sample_period.py``; README, "Clocks")."""
     substep_s: float = 5e-4
     """RK4 step, s.  Convergence study (case 2, PID): halving it changes each cylinder's
     max error by < 1e-5 relative and the error trace by < 0.05 µm."""

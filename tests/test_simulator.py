@@ -195,7 +195,7 @@ def test_scipy_integrator_agrees_with_the_compiled_rk4(model):
 
 
 def test_a_blow_up_raises_simulation_error_with_time_not_nan(model):
-    cfg = SimulatorConfig(substep_s=0.01, record_period_s=0.01)
+    cfg = SimulatorConfig(substep_s=0.01, pid_period_s=0.02, record_period_s=0.01)
     sim = Simulator(paper_case(2, duration_s=6.0), model=model, config=cfg)
     with pytest.raises(SimulationError) as err:
         sim.run()
