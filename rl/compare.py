@@ -55,6 +55,8 @@ class Args:
     """Budget of the best-fixed-gain search."""
     torch_threads: int = 1
     """PyTorch intra-op threads."""
+    steady_from_s: float = 6.0
+    """Start of the secondary window (t >= this) that leaves out the motion-start transient."""
 
 
 def default_policy(case: int) -> Path:
@@ -131,6 +133,7 @@ def compare(args: Args) -> int:
     with tqdm(desc="best fixed gains", unit="run") as bar:
         found = best_fixed_gains(env, pid_err, args.search, progress=lambda _m: bar.update(1))
     best = fixed_gains_rollout(env, found.kp, found.ki, found.kd)
+    transient = start_transient(env, pid_err)
     wall = time.perf_counter() - t0
 
     runs = {"pid": pid, "ddpg_pid": ddpg, "best_fixed_pid": best}
@@ -186,6 +189,21 @@ def compare(args: Args) -> int:
             "all_cylinders": bool(np.all(beats)),
             "worst_cylinder": bool(red_d.min() > reduction["best_fixed_pid"].min()),
         },
+        "secondary_window": {
+            "metric": f"max |e_i| over t >= {args.steady_from_s} s (motion-start transient left out)",
+            "max_abs_error_m": {
+                k: r.max_abs_error_m(args.steady_from_s).tolist() for k, r in runs.items()
+            },
+            "reduction_vs_pid": {
+                k: (
+                    1
+                    - runs[k].max_abs_error_m(args.steady_from_s)
+                    / pid.max_abs_error_m(args.steady_from_s)
+                ).tolist()
+                for k in ("ddpg_pid", "best_fixed_pid")
+            },
+        },
+        "start_transient": transient,
         "wall_s": wall,
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -196,6 +214,37 @@ def compare(args: Args) -> int:
     (args.out / "report.md").write_text(report_markdown(summary, figures, log))
     print((args.out / "report.md").read_text())
     return 0
+
+
+def start_transient(env, pid_peak_m: np.ndarray) -> dict[str, Any]:
+    """|e| one PID period after the motion starts, under uniform gains at the 8 box corners.
+
+    During the first PID period after the motion start the valve current was computed
+    from the error at the motion start (about zero), so this error is nearly the same for
+    every gain in the box; it is a floor under the peak the metric window contains.
+    """
+    from rl.rollout import fixed_gains_rollout
+
+    box = env.gain_box
+    start = env.trajectory.motion_start_s
+    period = float(env.simulator.config.pid_period_s) if env.simulator else 0.02
+    at = start + period
+    values = []
+    for kp in box.kp:
+        for ki in box.ki:
+            for kd in box.kd:
+                rec = fixed_gains_rollout(env, kp, ki, kd).recording
+                values.append(np.abs(rec.error_m[np.argmin(np.abs(rec.t_s - at))]))
+    values = np.array(values)
+    return {
+        "motion_start_s": start,
+        "pid_period_s": period,
+        "at_s": at,
+        "runs": len(values),
+        "min_abs_error_m": values.min(axis=0).tolist(),
+        "max_abs_error_m": values.max(axis=0).tolist(),
+        "share_of_pid_peak": (values.min(axis=0) / pid_peak_m).tolist(),
+    }
 
 
 def _table_row(label: str, values, fmt: str) -> str:
@@ -279,7 +328,40 @@ def report_markdown(summary: dict[str, Any], figures: list[str], log: Path) -> s
     )
     if c["ddpg_pid"]["failure"]:
         verdict.append(f"- The DDPG-PID run ended early: {c['ddpg_pid']['failure']}")
-    lines += verdict + ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
+    sec = summary["secondary_window"]
+    tr = summary["start_transient"]
+    lines += verdict + [
+        "",
+        "## Motion-start transient",
+        "",
+        f"The reference starts moving at t = {tr['motion_start_s']} s with a velocity step, and the",
+        f"PID (sample period {tr['pid_period_s']} s) cannot react before its next sample: the error",
+        f"at t = {tr['at_s']:.3f} s is set before any gain acts. Across the {tr['runs']} corners",
+        "of the gain box (uniform gains) it is, per cylinder (mm):",
+        "",
+        head,
+        _table_row("min |e| over the corners", 1e3 * np.array(tr["min_abs_error_m"]), "{:.3f}"),
+        _table_row("max |e| over the corners", 1e3 * np.array(tr["max_abs_error_m"]), "{:.3f}"),
+        _table_row("as a share of PID's peak", 100 * np.array(tr["share_of_pid_peak"]), "{:.0f} %"),
+        "",
+        f"{sec['metric']} (a secondary view; the bars use the window above):",
+        "",
+        head,
+        _table_row("PID (mm)", 1e3 * np.array(sec["max_abs_error_m"]["pid"]), "{:.3f}"),
+        _table_row("DDPG-PID (mm)", 1e3 * np.array(sec["max_abs_error_m"]["ddpg_pid"]), "{:.3f}"),
+        _table_row(
+            "best fixed (mm)", 1e3 * np.array(sec["max_abs_error_m"]["best_fixed_pid"]), "{:.3f}"
+        ),
+        _table_row(
+            "DDPG-PID reduction", 100 * np.array(sec["reduction_vs_pid"]["ddpg_pid"]), "{:.1f} %"
+        ),
+        _table_row(
+            "best fixed reduction",
+            100 * np.array(sec["reduction_vs_pid"]["best_fixed_pid"]),
+            "{:.1f} %",
+        ),
+    ]
+    lines += ["", "## Figures", ""] + [f"![{f}]({f})" for f in figures]
     if not log.exists():
         lines.append(f"\n(No training log at `{log}`: no reward curve.)")
     return "\n".join(lines) + "\n"
