@@ -33,8 +33,16 @@ TINY = [
 @pytest.mark.slow
 def test_train_resume_evaluate_compare(tmp_path):
     run = tmp_path / "run"
-    assert main(["train", *TINY, "--episodes", "2", "--run-dir", str(run)]) == 0
+    assert (
+        main(["train", *TINY, "--episodes", "2", "--run-dir", str(run), "--reward-weights", "pid"])
+        == 0
+    )
     config = json.loads((run / "config.json").read_text())
+    # 'pid' weights put the reward's 2.83 mm threshold at each cylinder's PID peak error
+    weights = np.array(config["env_kwargs"]["reward"]["error_weights"])
+    np.testing.assert_allclose(
+        weights * np.array(config["baseline_max_abs_error_m"]), np.sqrt(8e-6), rtol=1e-12
+    )
     assert config["args"]["ddpg"]["hidden_sizes"] == [16, 16]
     assert config["command"].startswith("stewart-pin train --case 2")
     # resuming the same run to 3 episodes appends exactly one episode
