@@ -134,6 +134,11 @@ def compare(args: Args) -> int:
         found = best_fixed_gains(env, pid_err, args.search, progress=lambda _m: bar.update(1))
     best = fixed_gains_rollout(env, found.kp, found.ki, found.kd)
     transient = start_transient(env, pid_err)
+    # the largest reduction of each cylinder that any fixed-gain run of this comparison
+    # reached (search candidates and the box corners), whatever it did to the others
+    fixed_runs = [e["max_abs_error_m"] for e in found.evaluations]
+    fixed_runs += [c["max_abs_error_m"] for c in transient["corner_runs"]]
+    best_single = 1.0 - np.min(np.array(fixed_runs), axis=0) / pid_err
     wall = time.perf_counter() - t0
 
     runs = {"pid": pid, "ddpg_pid": ddpg, "best_fixed_pid": best}
@@ -204,6 +209,10 @@ def compare(args: Args) -> int:
             },
         },
         "start_transient": transient,
+        "fixed_gain_runs": {
+            "count": len(fixed_runs),
+            "best_reduction_per_cylinder": best_single.tolist(),
+        },
         "wall_s": wall,
     }
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -229,12 +238,21 @@ def start_transient(env, pid_peak_m: np.ndarray) -> dict[str, Any]:
     start = env.trajectory.motion_start_s
     period = float(env.simulator.config.pid_period_s) if env.simulator else 0.02
     at = start + period
-    values = []
+    values, peaks = [], []
     for kp in box.kp:
         for ki in box.ki:
             for kd in box.kd:
-                rec = fixed_gains_rollout(env, kp, ki, kd).recording
+                ro = fixed_gains_rollout(env, kp, ki, kd)
+                rec = ro.recording
                 values.append(np.abs(rec.error_m[np.argmin(np.abs(rec.t_s - at))]))
+                peaks.append(
+                    {
+                        "kp": kp,
+                        "ki": ki,
+                        "kd": kd,
+                        "max_abs_error_m": ro.max_abs_error_m(start).tolist(),
+                    }
+                )
     values = np.array(values)
     return {
         "motion_start_s": start,
@@ -244,6 +262,7 @@ def start_transient(env, pid_peak_m: np.ndarray) -> dict[str, Any]:
         "min_abs_error_m": values.min(axis=0).tolist(),
         "max_abs_error_m": values.max(axis=0).tolist(),
         "share_of_pid_peak": (values.min(axis=0) / pid_peak_m).tolist(),
+        "corner_runs": peaks,
     }
 
 
@@ -319,6 +338,13 @@ def report_markdown(summary: dict[str, Any], figures: list[str], log: Path) -> s
             f"**{'yes' if bars['some_cylinder_at_least_40pct'] else 'no'}** "
             f"(largest: {100 * max(red['ddpg_pid']):.1f} %)."
         )
+    fr = summary["fixed_gain_runs"]
+    verdict.append(
+        f"- The largest reduction of each cylinder reached by any of the {fr['count']} "
+        "fixed-gain runs (search and box corners), whatever it did to the other cylinders: "
+        + ", ".join(f"{100 * v:.1f} %" for v in fr["best_reduction_per_cylinder"])
+        + "."
+    )
     b = summary["ddpg_beats_best_fixed"]
     n_beat = sum(b["per_cylinder"])
     verdict.append(
