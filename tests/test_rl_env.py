@@ -169,7 +169,7 @@ def test_termination_at_stroke_limits():
 
 def test_simulation_error_ends_episode_with_reason():
     # a 20 ms RK4 step on a plant with 80-150 Hz modes diverges: SimulationError inside step
-    coarse = SimulatorConfig(substep_s=0.02, record_period_s=0.02)
+    coarse = SimulatorConfig(substep_s=0.02, pid_period_s=0.02, record_period_s=0.02)
     e = StewartPIDEnv(case=2, simulator_kwargs={"config": coarse})
     e.reset(seed=0)
     for _ in range(20):
