@@ -7,7 +7,7 @@ Prints, in one run and on one core (``torch.set_num_threads(1)``):
 * gradient updates per second of the paper's DDPG settings (Table 2 / Figure 5: 512-unit
   layers, batch 256, RMSprop) against the settings the shipped policies were trained
   with (``rl.train.fast_ddpg``: 256 units, batch 128, Adam), as a ratio;
-* the implied wall time of one 750-step training episode at one update per step.
+* the implied wall time of one 800-step training episode (4 s to 20 s) at one update per step.
 
 Usage: ``python benchmarks/bench_rl.py [--steps 300] [--updates 200]``.
 """
@@ -87,8 +87,8 @@ def main() -> None:
     print(f"updates/s, shipped (256, batch 128):    {fast:8.1f}")
     print(f"  shipped / paper:                     {fast / paper:8.2f}")
     for name, rate in (("paper", paper), ("shipped", fast)):
-        episode = 750 / env_rate + 750 / rate
-        print(f"750-step episode, 1 update/step, {name:7s}: {episode:6.1f} s")
+        episode = 800 / env_rate + 800 / rate
+        print(f"800-step episode, 1 update/step, {name:7s}: {episode:6.1f} s")
 
 
 if __name__ == "__main__":
