@@ -46,21 +46,40 @@ N_STATE = 43
 GRAVITY = 9.81
 
 
-@njit(cache=True)
-def rotation(phi, gam, the):
+@njit(cache=True, inline="always")
+def rotation_entries(phi, gam, the):
+    """The nine entries (row-major) of R = Rz(θ) Ry(γ) Rx(φ), as scalars (no allocation)."""
     cf, sf = math.cos(phi), math.sin(phi)
     cg, sg = math.cos(gam), math.sin(gam)
     ct, st = math.cos(the), math.sin(the)
+    return (
+        ct * cg,
+        ct * sg * sf - st * cf,
+        ct * sg * cf + st * sf,
+        st * cg,
+        st * sg * sf + ct * cf,
+        st * sg * cf - ct * sf,
+        -sg,
+        cg * sf,
+        cg * cf,
+    )
+
+
+@njit(cache=True)
+def rotation(phi, gam, the):
+    """R = Rz(θ) Ry(γ) Rx(φ) as a (3, 3) array."""
     r = np.empty((3, 3))
-    r[0, 0] = ct * cg
-    r[0, 1] = ct * sg * sf - st * cf
-    r[0, 2] = ct * sg * cf + st * sf
-    r[1, 0] = st * cg
-    r[1, 1] = st * sg * sf + ct * cf
-    r[1, 2] = st * sg * cf - ct * sf
-    r[2, 0] = -sg
-    r[2, 1] = cg * sf
-    r[2, 2] = cg * cf
+    (
+        r[0, 0],
+        r[0, 1],
+        r[0, 2],
+        r[1, 0],
+        r[1, 1],
+        r[1, 2],
+        r[2, 0],
+        r[2, 1],
+        r[2, 2],
+    ) = rotation_entries(phi, gam, the)
     return r
 
 
@@ -187,18 +206,7 @@ def rhs_into(
     matrix is not positive definite.
     """
     x, y, z = state[0], state[1], state[2]
-    cf, sf = math.cos(state[3]), math.sin(state[3])
-    cg, sg = math.cos(state[4]), math.sin(state[4])
-    ct, st = math.cos(state[5]), math.sin(state[5])
-    r00 = ct * cg
-    r01 = ct * sg * sf - st * cf
-    r02 = ct * sg * cf + st * sf
-    r10 = st * cg
-    r11 = st * sg * sf + ct * cf
-    r12 = st * sg * cf - ct * sf
-    r20 = -sg
-    r21 = cg * sf
-    r22 = cg * cf
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(state[3], state[4], state[5])
     for k in range(6):
         work[k] = 0.0
     p_s = state[42]
@@ -315,6 +323,8 @@ def rhs_into(
         out[6 + k] = work[k]
     # pose rates: inverse of ω = E(φ, γ, θ) · (φ̇, γ̇, θ̇)
     out[0], out[1], out[2] = state[6], state[7], state[8]
+    ct, st = math.cos(state[5]), math.sin(state[5])
+    cg, sg = math.cos(state[4]), math.sin(state[4])
     phid = (ct * wx + st * wy) / cg
     out[3] = phid
     out[4] = -st * wx + ct * wy
@@ -475,18 +485,7 @@ def advance(
 @njit(cache=True)
 def legs_into(state, base, plat, leg0, dl):
     """Piston displacements ΔL (m) of the pose in ``state[0:6]``, written into ``dl``."""
-    cf, sf = math.cos(state[3]), math.sin(state[3])
-    cg, sg = math.cos(state[4]), math.sin(state[4])
-    ct, st = math.cos(state[5]), math.sin(state[5])
-    r00 = ct * cg
-    r01 = ct * sg * sf - st * cf
-    r02 = ct * sg * cf + st * sf
-    r10 = st * cg
-    r11 = st * sg * sf + ct * cf
-    r12 = st * sg * cf - ct * sf
-    r20 = -sg
-    r21 = cg * sf
-    r22 = cg * cf
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(state[3], state[4], state[5])
     for i in range(6):
         bx, by, bz = plat[i, 0], plat[i, 1], plat[i, 2]
         lx = state[0] + r00 * bx + r01 * by + r02 * bz - base[i, 0]
