@@ -119,8 +119,17 @@ class Recording:
 
     # ------------------------------------------------------------------ metrics
     def window(self, start_s: float = 5.0) -> np.ndarray:
-        """Boolean mask of the samples at t ≥ ``start_s`` (the sinusoidal phase by default)."""
-        return self.t_s >= start_s - 1e-12
+        """Boolean mask of the samples at t ≥ ``start_s`` (the sinusoidal phase by default).
+
+        Raises ValueError if no sample lies there (the run ends before ``start_s``).
+        """
+        mask = self.t_s >= start_s - 1e-12
+        if not mask.any():
+            end = float(self.t_s[-1]) if len(self.t_s) else 0.0
+            raise ValueError(
+                f"start_s = {start_s!r} s: no samples at t >= start_s (the run ends at {end} s)"
+            )
+        return mask
 
     def max_abs_error_m(self, start_s: float = 5.0) -> np.ndarray:
         """Per-cylinder max |error| over t ≥ ``start_s``, m."""

@@ -93,7 +93,7 @@ def _gains(values: tuple[float, ...], name: str) -> np.ndarray:
 def main(argv: list[str] | None = None) -> int:
     args = tyro.cli(Args, args=sys.argv[1:] if argv is None else argv)
     from stewart_pin.kinematics import StrokeError
-    from stewart_pin.params import ParameterError
+    from stewart_pin.params import ParameterError, to_dict
     from stewart_pin.pid import PIDGains
     from stewart_pin.simulator import SimulationError, Simulator
     from stewart_pin.trajectories import paper_case, trajectory_from_dict
@@ -104,9 +104,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.trajectory is not None:
             data = json.loads(args.trajectory.read_text())
             data.setdefault("duration_s", args.duration_s)
+            if geometry is not None:
+                data.setdefault("geometry", to_dict(geometry))
             traj = trajectory_from_dict(data)
         else:
             traj = paper_case(args.case, duration_s=args.duration_s, geometry=geometry)
+        if not traj.duration_s > traj.motion_start_s:
+            raise ValueError(
+                f"duration_s = {traj.duration_s} s must exceed the motion start "
+                f"{traj.motion_start_s} s (the metrics are taken over t >= motion start)"
+            )
         gains = PIDGains(_gains(args.kp, "kp"), _gains(args.ki, "ki"), _gains(args.kd, "kd"))
         sim = Simulator(
             traj,

@@ -152,7 +152,7 @@ class SimulatorConfig:
             raise ParameterError(
                 f"SimulatorConfig.integrator = {self.integrator!r} must be 'rk4' or 'scipy'"
             )
-        if self.derivative_filter_s < 0:
+        if not (np.isfinite(self.derivative_filter_s) and self.derivative_filter_s >= 0):
             raise ParameterError(
                 f"SimulatorConfig.derivative_filter_s = {self.derivative_filter_s!r} must be >= 0"
             )

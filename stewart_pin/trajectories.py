@@ -94,9 +94,15 @@ class Chirp:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "amplitude", _six(self.amplitude, "Chirp.amplitude"))
-        if not (self.start_hz >= 0 and self.end_hz >= 0 and self.sweep_s > 0):
+        values = (self.start_hz, self.end_hz, self.sweep_s)
+        if not (
+            np.all(np.isfinite(values))
+            and self.start_hz >= 0
+            and self.end_hz >= 0
+            and self.sweep_s > 0
+        ):
             raise TrajectoryError(
-                f"Chirp needs start_hz >= 0, end_hz >= 0, sweep_s > 0; got "
+                f"Chirp needs finite start_hz >= 0, end_hz >= 0, sweep_s > 0; got "
                 f"{self.start_hz}, {self.end_hz}, {self.sweep_s}"
             )
 
@@ -168,6 +174,11 @@ class Trajectory:
         self, sample_period_s: float = 1e-3, margin_m: float = 0.0
     ) -> kinematics.StrokeReport:
         """Stroke report of the whole trajectory sampled every ``sample_period_s``."""
+        if not (np.isfinite(sample_period_s) and 0 < sample_period_s <= self.duration_s):
+            raise TrajectoryError(
+                f"sample_period_s = {sample_period_s!r} must be in (0, duration_s = "
+                f"{self.duration_s}] s"
+            )
         n = int(np.ceil(self.duration_s / sample_period_s)) + 1
         t = np.linspace(0.0, self.duration_s, n)
         return kinematics.check_stroke(self.delta_l(t), self.geometry, time_s=t, margin_m=margin_m)

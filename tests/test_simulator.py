@@ -224,6 +224,9 @@ def test_bad_configuration_and_gains_give_clear_errors(model):
         SimulatorConfig(integrator="euler")
     with pytest.raises(ParameterError, match="substep_s"):
         SimulatorConfig(substep_s=-1.0)
+    for tau in (-0.1, np.nan, np.inf):
+        with pytest.raises(ParameterError, match="derivative_filter_s"):
+            SimulatorConfig(derivative_filter_s=tau)
     sim = Simulator(at_mid(), model=model)
     with pytest.raises(ValueError, match="kp"):
         sim.step(-1.0, 0.0, 0.0)

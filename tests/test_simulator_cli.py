@@ -3,6 +3,7 @@
 import json
 
 import numpy as np
+import pytest
 
 from stewart_pin import cli
 from stewart_pin.recording import Recording
@@ -99,3 +100,8 @@ def test_simulate_gains_params_and_bad_input(tmp_path, capsys):
         cli.main(["simulate", "--trajectory", str(traj), "--out", str(out), "--no-progress"]) == 2
     )
     assert "leaves the stroke" in capsys.readouterr().err
+    # a run that ends before the motion start has no metrics window: refused up front
+    assert cli.main(["simulate", "--duration-s", "4", "--out", str(out), "--no-progress"]) == 2
+    assert "motion start" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="start_s"):
+        rec.max_abs_error_m(start_s=100.0)

@@ -105,6 +105,13 @@ def test_bad_trajectories_give_clear_errors():
         Trajectory(rise_s=6.0, motion_start_s=5.0)
     with pytest.raises(TrajectoryError, match="case"):
         paper_case(3)
+    with pytest.raises(TrajectoryError, match="start_hz"):
+        Chirp((0.01,) * 6, np.inf, 1.0, 2.0)
+    with pytest.raises(TrajectoryError, match="sweep_s"):
+        Chirp((0.01,) * 6, 0.1, 1.0, np.nan)
+    for period in (0.0, -1e-3, np.nan, 25.0):
+        with pytest.raises(TrajectoryError, match="sample_period_s"):
+            paper_case(1).check(period)
 
 
 def test_trajectory_dict_round_trip():
