@@ -114,7 +114,13 @@ def compare(args: Args) -> int:
             file=sys.stderr,
         )
         return 2
-    agent, env, env_kwargs = load_policy_env(policy, record=True)
+    from rl.checkpoint import CheckpointError
+
+    try:
+        agent, env, env_kwargs = load_policy_env(policy, record=True)
+    except CheckpointError as exc:
+        print(f"stewart-pin compare: {exc}", file=sys.stderr)
+        return 2
     if env_kwargs.get("case", args.case) != args.case:
         print(
             f"stewart-pin compare: {policy} was trained on case {env_kwargs.get('case')}, "

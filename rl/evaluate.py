@@ -44,7 +44,13 @@ def main(argv: list[str]) -> int:
     if not policy.exists():
         print(f"stewart-pin evaluate: no policy or checkpoint at {policy}", file=sys.stderr)
         return 2
-    agent, env, env_kwargs = load_policy_env(policy, record=True)
+    from rl.checkpoint import CheckpointError
+
+    try:
+        agent, env, env_kwargs = load_policy_env(policy, record=True)
+    except CheckpointError as exc:
+        print(f"stewart-pin evaluate: {exc}", file=sys.stderr)
+        return 2
     if args.case is not None and env_kwargs.get("case") != args.case:
         print(
             f"stewart-pin evaluate: {policy} was trained on case {env_kwargs.get('case')}, "

@@ -209,7 +209,7 @@ def train(args: Args, command: str = "") -> int:
     import torch
     from tqdm import tqdm
 
-    from rl.checkpoint import load_agent, save_agent, save_policy
+    from rl.checkpoint import CheckpointError, load_agent, save_agent, save_policy
     from rl.ddpg import DDPG, run_episode
     from rl.rollout import fixed_gains_rollout, rollout
 
@@ -245,7 +245,14 @@ def train(args: Args, command: str = "") -> int:
             ddpg_config, initial_action=tuple(np.clip(start, -0.98, 0.98).tolist())
         )
     if ckpt_path.exists():
-        agent, extra = load_agent(ckpt_path, ENV_ID, env.observation_space, env.action_space)
+        try:
+            agent, extra = load_agent(ckpt_path, ENV_ID, env.observation_space, env.action_space)
+        except CheckpointError as exc:
+            print(
+                f"stewart-pin train: cannot resume: {exc} (move it away to start afresh)",
+                file=sys.stderr,
+            )
+            return 2
         wall_offset = float(extra.get("wall_s", 0.0))
         print(f"resuming {ckpt_path} at episode {agent.episodes} (step {agent.global_step})")
         if agent.config.to_dict() != ddpg_config.to_dict():

@@ -139,3 +139,18 @@ def test_compare_without_policy_is_a_clear_error(tmp_path, capsys):
         == 2
     )
     assert "no policy" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["evaluate", "compare", "train"])
+def test_damaged_checkpoint_on_the_command_line_is_a_clear_error(tmp_path, capsys, command):
+    bad = tmp_path / "run" / "checkpoint.pt"
+    bad.parent.mkdir()
+    bad.write_bytes(b"not a checkpoint")
+    argv = {
+        "evaluate": ["evaluate", "--checkpoint", str(bad), "--out", str(tmp_path / "o")],
+        "compare": ["compare", "--policy", str(bad), "--out", str(tmp_path / "o")],
+        "train": ["train", *TINY, "--episodes", "1", "--run-dir", str(bad.parent)],
+    }[command]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert f"stewart-pin {command}:" in err and "not a stewart-pin DDPG checkpoint" in err
