@@ -168,11 +168,12 @@ class ActuatorParams:
     external_leakage_m3_per_s_pa: float = 1e-15
     """C_e, leakage past the rod seal to the outside (near zero for modern seals)."""
     viscous_friction_ns_per_m: float = 2000.0
-    """c_v: viscous friction of seals and guide, 63 mm servo cylinder (1–5 kN·s/m
-    typical of PTFE-seal cylinders, e.g. Jelali & Kroll 2003, Hydraulic Servo-systems)."""
+    """c_v: viscous friction of seals and guide (1–5 kN·s/m typical of PTFE-seal servo
+    cylinders, e.g. Jelali & Kroll 2003, Hydraulic Servo-systems); chosen for a 63 mm
+    bore and kept when the calibration moved the bore to 80 mm."""
     coulomb_friction_n: float = 150.0
     """F_c: Coulomb (breakaway-free) seal friction, 100–300 N for a 63 mm low-friction
-    servo cylinder (Jelali & Kroll 2003)."""
+    servo cylinder (Jelali & Kroll 2003); kept for the calibrated 80 mm bore."""
     coulomb_velocity_m_s: float = 2e-3
     """v_c: velocity over which the Coulomb term tanh(v / v_c) reaches 76 %; smooth."""
     cavitation_pressure_pa: float = -0.08e6

@@ -119,31 +119,32 @@ class Recording:
 
     # ------------------------------------------------------------------ metrics
     def window(self, start_s: float = 5.0) -> np.ndarray:
-        """Boolean mask of the samples at t ≥ ``start_s`` (the sinusoidal phase by default).
+        """Boolean mask of the samples at t ≥ ``start_s`` (the sinusoidal phase by default)."""
+        return self.t_s >= start_s - 1e-12
 
-        Raises ValueError if no sample lies there (the run ends before ``start_s``).
-        """
-        mask = self.t_s >= start_s - 1e-12
+    def _window_errors(self, start_s: float) -> np.ndarray:
+        """Errors (M, 6) at t ≥ ``start_s``; ValueError if the run ends before ``start_s``."""
+        mask = self.window(start_s)
         if not mask.any():
             end = float(self.t_s[-1]) if len(self.t_s) else 0.0
             raise ValueError(
                 f"start_s = {start_s!r} s: no samples at t >= start_s (the run ends at {end} s)"
             )
-        return mask
+        return self.error_m[mask]
 
     def max_abs_error_m(self, start_s: float = 5.0) -> np.ndarray:
         """Per-cylinder max |error| over t ≥ ``start_s``, m."""
-        return np.abs(self.error_m[self.window(start_s)]).max(axis=0)
+        return np.abs(self._window_errors(start_s)).max(axis=0)
 
     def signed_peak_error_m(self, start_s: float = 5.0) -> np.ndarray:
         """Per-cylinder error of largest magnitude with its sign (the paper's tables), m."""
-        e = self.error_m[self.window(start_s)]
+        e = self._window_errors(start_s)
         idx = np.abs(e).argmax(axis=0)
         return e[idx, np.arange(6)]
 
     def rms_error_m(self, start_s: float = 5.0) -> np.ndarray:
         """Per-cylinder RMS error over t ≥ ``start_s``, m."""
-        return np.sqrt(np.mean(self.error_m[self.window(start_s)] ** 2, axis=0))
+        return np.sqrt(np.mean(self._window_errors(start_s) ** 2, axis=0))
 
     def metrics(self, start_s: float = 5.0) -> dict:
         """The run's summary numbers, JSON-ready."""

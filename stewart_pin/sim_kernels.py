@@ -150,21 +150,6 @@ def platform_dynamics(pose, twist, plat_params):
 
 
 @njit(cache=True)
-def pose_rates(pose, twist):
-    """(ẋ, ẏ, ż, φ̇, γ̇, θ̇) from the twist: inverse of ω = E(φ, γ, θ) · (φ̇, γ̇, θ̇)."""
-    gam, the = pose[4], pose[5]
-    ct, st = math.cos(the), math.sin(the)
-    wx, wy, wz = twist[3], twist[4], twist[5]
-    phid = (ct * wx + st * wy) / math.cos(gam)
-    out = np.empty(6)
-    out[0:3] = twist[0:3]
-    out[3] = phid
-    out[4] = -st * wx + ct * wy
-    out[5] = wz + math.sin(gam) * phid
-    return out
-
-
-@njit(cache=True)
 def _cholesky_solve(a, b):
     """Solve a x = b in place (a symmetric positive definite 6 × 6, overwritten; x in b)."""
     n = 6
