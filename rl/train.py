@@ -126,7 +126,7 @@ ERROR_SCALE_M = {1: 5e-4, 2: 5e-3}
 
 
 def env_kwargs(args: Args) -> dict[str, Any]:
-    scale = args.error_scale_m or ERROR_SCALE_M.get(args.case, 5e-3)
+    scale = args.error_scale_m if args.error_scale_m is not None else ERROR_SCALE_M[args.case]
     return {
         "case": args.case,
         "duration_s": args.duration_s,
@@ -200,6 +200,23 @@ def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> Non
         w.writerows(rows)
 
 
+def check_args(args: Args) -> str | None:
+    """What is wrong with the options (one line naming the value and its limit), or None."""
+    if args.case not in (1, 2):
+        return f"--case must be 1 or 2, got {args.case}"
+    if args.episodes < 0:
+        return f"--episodes must be >= 0, got {args.episodes}"
+    if args.episode_steps < 1:
+        return f"--episode-steps must be >= 1, got {args.episode_steps}"
+    if args.eval_every < 0:
+        return f"--eval-every must be >= 0 (0: never), got {args.eval_every}"
+    if args.error_scale_m is not None and not args.error_scale_m > 0:
+        return f"--error-scale-m must be > 0 m (or None), got {args.error_scale_m}"
+    if not args.max_wall_s >= 0:
+        return f"--max-wall-s must be >= 0 s (0: no limit), got {args.max_wall_s}"
+    return None
+
+
 def main(argv: list[str]) -> int:
     args = tyro.cli(Args, args=argv)
     return train(args, command="stewart-pin train " + shlex.join(argv))
@@ -213,15 +230,20 @@ def train(args: Args, command: str = "") -> int:
     from rl.ddpg import DDPG, run_episode
     from rl.rollout import fixed_gains_rollout, rollout
 
-    if args.case not in (1, 2):
-        print(f"stewart-pin train: --case must be 1 or 2, got {args.case}", file=sys.stderr)
+    problem = check_args(args)
+    if problem is not None:
+        print(f"stewart-pin train: {problem}", file=sys.stderr)
         return 2
     torch.set_num_threads(max(1, args.torch_threads))
     torch.set_flush_denormal(True)  # denormal weights/moments slow CPU updates ~6x
     run_dir = args.run_dir or Path("runs") / f"case{args.case}-seed{args.seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt_path, policy_path = run_dir / "checkpoint.pt", run_dir / "policy.pt"
-    eval_env = make_env(args, evaluation=True)
+    try:
+        eval_env = make_env(args, evaluation=True)
+    except ValueError as exc:  # the env's and trajectory's own checks name the value
+        print(f"stewart-pin train: {exc}", file=sys.stderr)
+        return 2
     motion_start = eval_env.trajectory.motion_start_s
     baseline = fixed_gains_rollout(eval_env, *eval_env.warmup_gains).max_abs_error_m(motion_start)
     if args.reward_weights == "pid":

@@ -154,3 +154,20 @@ def test_damaged_checkpoint_on_the_command_line_is_a_clear_error(tmp_path, capsy
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert f"stewart-pin {command}:" in err and "not a stewart-pin DDPG checkpoint" in err
+
+
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("--episode-steps", "0", "--episode-steps must be >= 1, got 0"),
+        ("--eval-every", "-1", "--eval-every must be >= 0"),
+        ("--error-scale-m", "0", "--error-scale-m must be > 0 m"),
+        ("--agent-start-s", "30", "agent_start_s = 30.0 must lie in [0, duration 20.0) s"),
+        ("--duration-s", "-1", "duration_s = -1.0 must be > 0"),
+    ],
+)
+def test_train_bad_options_are_one_line_errors(tmp_path, capsys, option, value, message):
+    argv = ["train", "--case", "2", "--quiet", "--run-dir", str(tmp_path), option, value]
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "config.json").exists()
