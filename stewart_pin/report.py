@@ -20,6 +20,7 @@ forces for both cases is written to ``OUT/report.png`` and the numbers to
 from __future__ import annotations
 
 import json
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -215,7 +216,11 @@ def main(argv: list[str]) -> int:
     args = tyro.cli(Args, args=argv)
     geometry, inertia = Geometry(), Inertia()
     model = StewartModel(geometry, inertia)
-    reports = [case_report(c, model, args.sample_period_s, args.duration_s) for c in (1, 2)]
+    try:
+        reports = [case_report(c, model, args.sample_period_s, args.duration_s) for c in (1, 2)]
+    except ValueError as exc:
+        print(f"stewart-pin report: {exc}", file=sys.stderr)
+        return 2
     mid = kin.mid_stroke_pose(geometry)
     static = model.inverse_dynamics(mid, np.zeros(6), np.zeros(6))
     print(

@@ -83,6 +83,11 @@ def test_report_command_writes_json_and_plot(tmp_path, capsys):
     assert (out / "report.png").stat().st_size > 10_000
 
 
-def test_bad_sample_period_raises(model):
+def test_bad_sample_period_raises(model, capsys):
     with pytest.raises(ValueError, match="sample_period_s"):
         report.case_report(1, model, sample_period_s=0.0)
+    # the command says so and exits 2 instead of a traceback
+    assert report.main(["--sample-period-s", "0", "--no-plot"]) == 2
+    assert "sample_period_s = 0.0" in capsys.readouterr().err
+    assert report.main(["--duration-s", "4", "--no-plot"]) == 2
+    assert "motion start" in capsys.readouterr().err

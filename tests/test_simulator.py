@@ -13,7 +13,7 @@ from stewart_pin.model import StewartModel
 from stewart_pin.params import Geometry, Inertia, ParameterError
 from stewart_pin.recording import Recording
 from stewart_pin.simulator import SimulationError, Simulator, SimulatorConfig
-from stewart_pin.trajectories import Sine, Trajectory, paper_case, paper_sine
+from stewart_pin.trajectories import Trajectory, paper_case, paper_sine
 
 
 @pytest.fixture(scope="module")
@@ -246,6 +246,7 @@ def test_pid_sampled_at_the_configured_period(model):
     cur = rec.current_ma[rec.t_s > 5.0]
     changes = np.flatnonzero(np.any(np.diff(cur, axis=0) != 0, axis=1))
     steps = np.diff(rec.t_s[rec.t_s > 5.0][changes])
+    # t in (5, 5.5]: the current changes at (nearly) every one of the 50 PID samples, and
+    # only there (an empty `steps` would pass the spacing check vacuously)
+    assert len(changes) >= 45
     np.testing.assert_allclose(steps, 0.01, atol=1e-9)
-    assert dataclasses.replace(cfg).pid_period_s == 0.01
-    assert isinstance(sim.actuator, ActuatorParams) and isinstance(Sine, type)
