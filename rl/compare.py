@@ -128,6 +128,10 @@ def compare(args: Args) -> int:
             file=sys.stderr,
         )
         return 2
+    problem = check_options(args, env)
+    if problem is not None:
+        print(f"stewart-pin compare: {problem}", file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
     motion_start = env.trajectory.motion_start_s
     t0 = time.perf_counter()
@@ -229,6 +233,24 @@ def compare(args: Args) -> int:
     (args.out / "report.md").write_text(report_markdown(summary, figures, log))
     print((args.out / "report.md").read_text())
     return 0
+
+
+def check_options(args: Args, env) -> str | None:
+    """What is wrong with the window or search options for this env (one line), or None."""
+    duration = env.trajectory.duration_s
+    if not 0.0 <= args.steady_from_s <= duration:
+        return f"--steady-from-s must lie in [0, {duration}] s, got {args.steady_from_s}"
+    cfg, box = args.search, env.gain_box
+    if cfg.kp_points < 1:
+        return f"--search.kp-points must be >= 1, got {cfg.kp_points}"
+    if cfg.refine_evaluations < 0:
+        return f"--search.refine-evaluations must be >= 0, got {cfg.refine_evaluations}"
+    for name, grid, (lo, hi) in (("ki", cfg.ki_grid, box.ki), ("kd", cfg.kd_grid, box.kd)):
+        if not grid or not all(lo <= g <= hi for g in grid):
+            return f"--search.{name}-grid {list(grid)} must be non-empty and inside [{lo}, {hi}]"
+    if not all(step > 0 for step in cfg.initial_steps):
+        return f"--search.initial-steps must be > 0, got {list(cfg.initial_steps)}"
+    return None
 
 
 def start_transient(env, pid_peak_m: np.ndarray) -> dict[str, Any]:

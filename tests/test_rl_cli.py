@@ -171,3 +171,18 @@ def test_train_bad_options_are_one_line_errors(tmp_path, capsys, option, value, 
     assert main(argv) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "config.json").exists()
+
+
+@pytest.mark.parametrize(
+    "option, value, message",
+    [
+        ("--steady-from-s", "25", "--steady-from-s must lie in [0, 20.0] s, got 25.0"),
+        ("--search.kp-points", "0", "--search.kp-points must be >= 1, got 0"),
+        ("--search.ki-grid", "900", "--search.ki-grid [900.0] must be non-empty and inside"),
+    ],
+)
+def test_compare_bad_options_are_one_line_errors(tmp_path, capsys, option, value, message):
+    argv = ["compare", "--case", "1", "--out", str(tmp_path / "o"), option, value]
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()

@@ -63,7 +63,9 @@ def _resume_to(run: Path, episodes: int) -> str:
 def test_interrupted_training_resumes_from_its_checkpoint(tmp_path, sig):
     run = tmp_path / "run"
     proc = _start(run, 10_000)
-    _wait_for_episodes(proc, run, 3)
+    # progress.csv gets episode k's row just before checkpoint k is written: a 4th row means
+    # checkpoint 3 is on disk (waiting for 3 rows raced a kill between the two writes)
+    _wait_for_episodes(proc, run, 4)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
     if sig == signal.SIGINT:
