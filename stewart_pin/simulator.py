@@ -214,6 +214,12 @@ class Simulator:
         self.config = config or SimulatorConfig()
         self.record = record
         self.model = model or StewartModel(self.geometry, self.inertia)
+        if self.model.geometry != self.geometry or self.model.inertia != self.inertia:
+            raise ParameterError(
+                "model was built for another Geometry or Inertia than the simulator's: "
+                f"model {self.model.geometry}, {self.model.inertia}; "
+                f"simulator {self.geometry}, {self.inertia}"
+            )
         g = self.geometry
         self._pk = self.actuator.packed(g.stroke_m)
         self._base = np.ascontiguousarray(g.base_hinges_m)
@@ -254,9 +260,15 @@ class Simulator:
     def reset(self, trajectory: Trajectory | None = None, check_stroke: bool = True) -> None:
         """Back to t = 0 at rest on the trajectory's start pose, PID states zeroed.
 
-        Raises :class:`kinematics.StrokeError` if the trajectory leaves the stroke.
+        Raises :class:`kinematics.StrokeError` if the trajectory leaves the stroke and
+        ParameterError if it was built for another Geometry than the simulator's.
         """
         if trajectory is not None:
+            if trajectory.geometry != self.geometry:
+                raise ParameterError(
+                    f"trajectory {trajectory.name!r} was built for {trajectory.geometry}, "
+                    f"the simulator for {self.geometry}: its ΔL reference would not match"
+                )
             self.trajectory = trajectory
         traj = self.trajectory
         if check_stroke:

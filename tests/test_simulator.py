@@ -227,7 +227,12 @@ def test_bad_configuration_and_gains_give_clear_errors(model):
     for tau in (-0.1, np.nan, np.inf):
         with pytest.raises(ParameterError, match="derivative_filter_s"):
             SimulatorConfig(derivative_filter_s=tau)
+    other = Geometry(stroke_m=0.32)
+    with pytest.raises(ParameterError, match="model was built for another Geometry"):
+        Simulator(Trajectory(duration_s=1.0, geometry=other), model=model)
     sim = Simulator(at_mid(), model=model)
+    with pytest.raises(ParameterError, match="trajectory 'custom' was built for"):
+        sim.reset(Trajectory(duration_s=1.0, geometry=other))
     with pytest.raises(ValueError, match="kp"):
         sim.step(-1.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="kd"):
