@@ -192,7 +192,7 @@ class StewartPIDEnv(gym.Env):
 
     ## Observation Space
     ``Box(-clip, clip, (24,), float32)``, the paper's 24 values normalised by
-    ``obs_scales`` (defaults in brackets):
+    ``obs_scales`` (shown with the default scales):
 
     ========  =====================================  ================================
     index     quantity (unit)                        normalisation
@@ -221,7 +221,8 @@ class StewartPIDEnv(gym.Env):
     the paper's converged episode reward of about 40 000. ``max(e_i^2)`` is read as the
     maximum over the six cylinders at the step (the Σ over i printed before it would
     otherwise count the same maximum six times). All coefficients and thresholds are
-    fields of :class:`RewardConfig` (``reward``).
+    fields of :class:`RewardConfig` (``reward``), as are per-cylinder error weights w_i
+    (``error_weights``, all 1 as in the paper): with them every e_i above reads w_i e_i.
 
     ## Starting State
     ``reset`` restarts the simulator at the trajectory's start (all ΔL = 0 at t = 0 for
