@@ -366,6 +366,16 @@ def test_live_with_missing_policy(capsys, tmp_path):
     assert "policy file" in _error_line(capsys)
 
 
+def test_live_policy_with_a_duration_ending_before_its_agent_starts(capsys):
+    """The shipped case-1 policy acts from 4 s: --duration-s 2 is reported, not a traceback."""
+    from rl.compare import default_policy
+
+    argv = ["--live", "--policy", str(default_policy(1)), "--duration-s", "2", "--port", "0"]
+    assert view_main([*argv, "--serve-s", "0"]) == 2
+    line = _error_line(capsys)
+    assert "policy file" in line and "agent_start_s = 4.0 must lie in [0, duration 2.0) s" in line
+
+
 @pytest.mark.slow
 def test_live_with_a_policy_and_a_damaged_policy(capsys, tmp_path):
     """A policy file written by rl.checkpoint drives the live view through the env; a

@@ -123,7 +123,10 @@ class _PolicyDriver:
         if overrides:
             from rl.env import StewartPIDEnv
 
-            self.env = StewartPIDEnv(**{**kwargs, **overrides})
+            try:
+                self.env = StewartPIDEnv(**{**kwargs, **overrides})
+            except ValueError as exc:  # e.g. a --duration-s that ends before the agent starts
+                raise ViewerError(f"policy file {policy} with {overrides}: {exc}") from None
         self.obs, _ = self.env.reset(seed=0)
         self.failure: str | None = None
 
