@@ -504,8 +504,19 @@ class Simulator:
         return bool(np.any(self.delta_l_m < 0) or np.any(self.delta_l_m > self.geometry.stroke_m))
 
     def run(self, kp=None, ki=None, kd=None, progress: bool = False) -> None:
-        """Step with fixed gains until the trajectory's duration."""
-        n = int(round((self.trajectory.duration_s - self.t_s) / self.config.agent_step_s))
+        """Step with fixed gains until the trajectory's duration.
+
+        Raises ParameterError if the time left is not a whole number of agent steps (the
+        run would stop short of the duration or fail on its last step).
+        """
+        step_s = self.config.agent_step_s
+        left = (self.trajectory.duration_s - self.t_s) / step_s
+        n = int(round(left))
+        if abs(left - n) > 1e-6:
+            raise ParameterError(
+                f"trajectory duration_s = {self.trajectory.duration_s!r} s is not a whole "
+                f"number of agent steps (agent_step_s = {step_s} s) from t = {self.t_s:g} s"
+            )
         steps = range(n)
         if progress:
             from tqdm import tqdm

@@ -103,5 +103,30 @@ def test_simulate_gains_params_and_bad_input(tmp_path, capsys):
     # a run that ends before the motion start has no metrics window: refused up front
     assert cli.main(["simulate", "--duration-s", "4", "--out", str(out), "--no-progress"]) == 2
     assert "motion start" in capsys.readouterr().err
+    # 5.53 s is not a whole number of 0.02 s agent steps: refused, not cut to 5.52 s
+    assert cli.main(["simulate", "--duration-s", "5.53", "--out", str(out), "--no-progress"]) == 2
+    assert "agent_step_s = 0.02" in capsys.readouterr().err
     with pytest.raises(ValueError, match="start_s"):
         rec.max_abs_error_m(start_s=100.0)
+
+
+def test_trajectory_file_without_geometry_takes_the_params_geometry(tmp_path):
+    params = tmp_path / "p.json"
+    params.write_text(json.dumps({"geometry": {"stroke_m": 0.32}}))
+    traj = tmp_path / "t.json"
+    traj.write_text(
+        json.dumps(
+            {
+                "components": [
+                    {"type": "Sine", "amplitude": [0.01] * 6, "frequency_rad_s": [1.0] * 6}
+                ],
+                "duration_s": 5.2,
+            }
+        )
+    )
+    out = tmp_path / "g"
+    argv = ["simulate", "--params", str(params), "--trajectory", str(traj), "--out", str(out)]
+    assert cli.main(argv + ["--no-plots", "--no-progress"]) == 0
+    rec = Recording.load(out / "recording.npz")
+    assert rec.config["geometry"]["stroke_m"] == 0.32
+    assert rec.config["trajectory"]["geometry"] == rec.config["geometry"]
