@@ -33,6 +33,9 @@ class Args:
 
 def main(argv: list[str]) -> int:
     args = tyro.cli(Args, args=argv)
+    if args.case not in (None, 1, 2):
+        print(f"stewart-pin evaluate: --case must be 1 or 2, got {args.case}", file=sys.stderr)
+        return 2
     import torch
 
     from rl.compare import default_policy, load_policy_env, plot_gains

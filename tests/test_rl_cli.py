@@ -118,9 +118,10 @@ def test_train_resume_evaluate_compare(tmp_path):
     assert "## Verdict" in (cmp_out / "report.md").read_text()
 
 
-def test_train_rejects_bad_case(capsys):
-    assert main(["train", "--case", "3", "--quiet"]) == 2
-    assert "--case must be 1 or 2" in capsys.readouterr().err
+@pytest.mark.parametrize("command", ["train", "evaluate", "compare"])
+def test_commands_reject_bad_case(capsys, command):
+    assert main([command, "--case", "3"]) == 2
+    assert f"stewart-pin {command}: --case must be 1 or 2, got 3" in capsys.readouterr().err
 
 
 def test_compare_without_policy_is_a_clear_error(tmp_path, capsys):
