@@ -123,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             config=params.get("simulator"),
         )
         sim.run(gains.kp, gains.ki, gains.kd, progress=args.progress)
-    except (StrokeError, ParameterError, SimulationError, ValueError) as exc:
+    except (StrokeError, ParameterError, SimulationError, ValueError, OSError) as exc:
         print(f"stewart-pin simulate: {exc}", file=sys.stderr)
         return 2
     rec = sim.recording()

@@ -22,6 +22,7 @@ trajectory that leaves the stroke, saying which cylinder, by how much and when.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -243,12 +244,23 @@ def trajectory_from_dict(data: dict) -> Trajectory:
     comps = []
     for c in data.get("components", []):
         c = dict(c)
-        kind = c.pop("type")
+        kind = c.pop("type", None)
         if kind not in kinds:
             raise TrajectoryError(
                 f"unknown trajectory component type {kind!r}; known: {sorted(kinds)}"
             )
-        comps.append(kinds[kind](**c))
+        fields = {f.name for f in dataclasses.fields(kinds[kind])}
+        if set(c) - fields:
+            raise TrajectoryError(
+                f"{kind} component: unknown field(s) {sorted(set(c) - fields)}; "
+                f"known: {sorted(fields)}"
+            )
+        try:
+            comps.append(kinds[kind](**c))
+        except TypeError as exc:  # a required field is missing
+            raise TrajectoryError(f"{kind} component: {exc}") from None
+    if "duration_s" not in data:
+        raise TrajectoryError("trajectory: the key 'duration_s' is missing")
     return Trajectory(
         components=tuple(comps),
         duration_s=float(data["duration_s"]),

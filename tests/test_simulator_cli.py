@@ -106,6 +106,9 @@ def test_simulate_gains_params_and_bad_input(tmp_path, capsys):
     # 5.53 s is not a whole number of 0.02 s agent steps: refused, not cut to 5.52 s
     assert cli.main(["simulate", "--duration-s", "5.53", "--out", str(out), "--no-progress"]) == 2
     assert "agent_step_s = 0.02" in capsys.readouterr().err
+    missing = str(tmp_path / "missing.json")
+    assert cli.main(["simulate", "--params", missing, "--out", str(out), "--no-progress"]) == 2
+    assert "missing.json" in capsys.readouterr().err
     with pytest.raises(ValueError, match="start_s"):
         rec.max_abs_error_m(start_s=100.0)
 

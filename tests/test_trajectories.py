@@ -109,6 +109,14 @@ def test_bad_trajectories_give_clear_errors():
         Chirp((0.01,) * 6, np.inf, 1.0, 2.0)
     with pytest.raises(TrajectoryError, match="sweep_s"):
         Chirp((0.01,) * 6, 0.1, 1.0, np.nan)
+    for bad, words in (
+        ({"components": [{"amplitude": [0.0] * 6}], "duration_s": 6.0}, "type None"),
+        ({"components": [{"type": "Sine", "amplitude": [0.0] * 6}], "duration_s": 6.0}, "freq"),
+        ({"components": [{"type": "Sine", "amp": [0.0] * 6}], "duration_s": 6.0}, "'amp'"),
+        ({"components": []}, "duration_s"),
+    ):
+        with pytest.raises(TrajectoryError, match=words):
+            trajectory_from_dict(bad)
     for period in (0.0, -1e-3, np.nan, 25.0):
         with pytest.raises(TrajectoryError, match="sample_period_s"):
             paper_case(1).check(period)
