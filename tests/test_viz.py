@@ -346,6 +346,13 @@ def test_export_writes_standalone_html(tmp_path, recording_file):
     assert "http://" not in text.split("STEWART_COMMANDS")[1]  # nothing fetched from a server
 
 
+def test_export_to_an_unwritable_place_is_reported(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert view_main(["--export", str(blocker / "out.html")]) == 2
+    assert f"cannot write --export {blocker / 'out.html'}" in _error_line(capsys)
+
+
 def test_live_command_runs_the_simulator(capsys):
     assert (
         view_main(

@@ -163,6 +163,7 @@ def _hold(server, serve_s: float | None) -> None:
 def run_view(args: Args) -> int:
     """Do what ``args`` asks; raises :class:`viz.server.ViewerError` on bad input."""
     from stewart_pin.params import Geometry
+    from viz.server import ViewerError
 
     _check_options(args)
     geometry = _load_geometry(args.geometry) if args.geometry is not None else None
@@ -209,8 +210,11 @@ def run_view(args: Args) -> int:
 
         visualizer = offline_visualizer()
         draw(visualizer)
-        args.export.parent.mkdir(parents=True, exist_ok=True)
-        args.export.write_text(visualizer.static_html(), encoding="utf-8")
+        try:
+            args.export.parent.mkdir(parents=True, exist_ok=True)
+            args.export.write_text(visualizer.static_html(), encoding="utf-8")
+        except OSError as exc:
+            raise ViewerError(f"cannot write --export {args.export}: {exc}") from None
         print(f"wrote {args.export} ({args.export.stat().st_size / 1e6:.2f} MB)")
         if args.screenshot is not None:
             _write_screenshot(args.export.resolve().as_uri(), args.screenshot)
