@@ -81,7 +81,12 @@ class SimulationError(RuntimeError):
 
 
 def _gain(value, name: str) -> np.ndarray:
-    arr = np.broadcast_to(np.asarray(value, dtype=float), (6,))
+    try:
+        arr = np.broadcast_to(np.asarray(value, dtype=float), (6,))
+    except (ValueError, TypeError):
+        raise ValueError(
+            f"PID gain {name} = {value!r} must be six numbers or one, each finite and >= 0"
+        ) from None
     if not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(
             f"PID gain {name} = {np.asarray(value)!r} must be finite and >= 0 (six values or one)"
@@ -322,12 +327,17 @@ class Simulator:
         Defaults are the paper's fixed gains.  Raises :class:`SimulationError` on failure.
         """
         gains = np.empty((3, 6))
-        gains[0] = PAPER_GAINS.kp if kp is None else kp
-        gains[1] = PAPER_GAINS.ki if ki is None else ki
-        gains[2] = PAPER_GAINS.kd if kd is None else kd
-        if not (np.isfinite(gains).all() and gains.min() >= 0):
-            for row, name in enumerate(("kp", "ki", "kd")):
-                _gain(gains[row], name)
+        try:
+            gains[0] = PAPER_GAINS.kp if kp is None else kp
+            gains[1] = PAPER_GAINS.ki if ki is None else ki
+            gains[2] = PAPER_GAINS.kd if kd is None else kd
+            ok = np.isfinite(gains).all() and gains.min() >= 0
+        except (ValueError, TypeError):
+            ok = False
+        if not ok:
+            for value, name in ((kp, "kp"), (ki, "ki"), (kd, "kd")):
+                if value is not None:
+                    _gain(value, name)
         c = self.config
         if self.t_s + c.agent_step_s > self.trajectory.duration_s + 1e-9:
             raise SimulationError(

@@ -237,6 +237,8 @@ def test_bad_configuration_and_gains_give_clear_errors(model):
         sim.step(-1.0, 0.0, 0.0)
     with pytest.raises(ValueError, match="kd"):
         sim.step(1.0, 0.0, np.nan)
+    with pytest.raises(ValueError, match="gain ki .* six numbers or one"):
+        sim.step(1.0, [0.0] * 5, 0.0)
     sim.run()
     with pytest.raises(SimulationError, match="duration"):
         sim.step()
