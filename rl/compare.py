@@ -229,7 +229,7 @@ def compare(args: Args) -> int:
     (args.out / "search.json").write_text(json.dumps(found.evaluations, indent=1))
 
     log = args.training_log or policy.parent / "progress.csv"
-    figures = write_figures(args.out, args.case, runs, motion_start, log)
+    figures = write_figures(args.out, args.case, runs, motion_start, log, reduction, paper_red)
     (args.out / "report.md").write_text(report_markdown(summary, figures, log))
     print((args.out / "report.md").read_text())
     return 0
@@ -421,7 +421,17 @@ def report_markdown(summary: dict[str, Any], figures: list[str], log: Path) -> s
     return "\n".join(lines) + "\n"
 
 
-def write_figures(out: Path, case: int, runs: dict, motion_start: float, log: Path) -> list[str]:
+def write_figures(
+    out: Path,
+    case: int,
+    runs: dict,
+    motion_start: float,
+    log: Path,
+    reduction: dict[str, np.ndarray],
+    paper_reduction: np.ndarray,
+) -> list[str]:
+    """errors.png, gains.png, reductions.png (of the summary's ``reduction_vs_pid`` and the
+    paper's reductions) and, if the training log exists, reward_curve.png."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -447,14 +457,7 @@ def write_figures(out: Path, case: int, runs: dict, motion_start: float, log: Pa
 
     names.append(plot_gains(runs["ddpg_pid"], out / "gains.png", f"Case {case}: DDPG-PID gains"))
 
-    red_d = 1 - runs["ddpg_pid"].max_abs_error_m(motion_start) / runs["pid"].max_abs_error_m(
-        motion_start
-    )
-    red_b = 1 - runs["best_fixed_pid"].max_abs_error_m(motion_start) / runs["pid"].max_abs_error_m(
-        motion_start
-    )
-    paper = PAPER[case]
-    red_p = 1 - np.abs(paper["ddpg_pid"]) / np.abs(paper["pid"])
+    red_d, red_b, red_p = reduction["ddpg_pid"], reduction["best_fixed_pid"], paper_reduction
     fig, ax = plt.subplots(figsize=(8, 4))
     x = np.arange(1, 7)
     ax.bar(x - 0.27, 100 * red_d, 0.27, label="DDPG-PID")
