@@ -259,6 +259,10 @@ def forward_kinematics(
     target = _as_array(delta_l_m, "delta_l_m", 6)
     if target.ndim != 1:
         raise KinematicsError(f"delta_l_m must have shape (6,); got {target.shape}")
+    if not (np.isfinite(tol_m) and tol_m > 0):
+        raise KinematicsError(f"tol_m = {tol_m!r} must be finite and > 0")
+    if not max_iterations >= 1:
+        raise KinematicsError(f"max_iterations = {max_iterations!r} must be >= 1")
     lengths = target + g.initial_leg_lengths_m
     if np.any(lengths <= 0):
         i = int(np.argmin(lengths))
@@ -272,6 +276,8 @@ def forward_kinematics(
         if initial_pose is None
         else _as_array(initial_pose, "initial_pose", 6).copy()
     )
+    if pose.ndim != 1:
+        raise KinematicsError(f"initial_pose must have shape (6,); got {pose.shape}")
     residual = np.inf
     best = (np.inf, pose.copy())
     for iteration in range(1, max_iterations + 1):

@@ -234,6 +234,16 @@ def test_unreachable_leg_lengths_raise_with_residual():
 def test_forward_kinematics_rejects_nan():
     with pytest.raises(kin.KinematicsError, match="non-finite"):
         kin.forward_kinematics([0.1, 0.1, np.nan, 0.1, 0.1, 0.1])
+    # bad solver settings name themselves instead of posing as an unreachable target
+    target = np.full(6, 0.15)
+    for kwargs, words in (
+        ({"tol_m": np.nan}, "tol_m"),
+        ({"tol_m": 0.0}, "tol_m"),
+        ({"max_iterations": 0}, "max_iterations"),
+        ({"initial_pose": np.zeros((2, 6))}, "initial_pose"),
+    ):
+        with pytest.raises(kin.KinematicsError, match=words):
+            kin.forward_kinematics(target, **kwargs)
 
 
 def test_singular_jacobian_is_reported():
