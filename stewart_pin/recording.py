@@ -112,6 +112,9 @@ class Recording:
             twist=states[:, 6:12].copy(),
             config=config,
         )
+        # Pinocchio's placements are evaluated pose by pose: the worst residual is taken over
+        # ~400 evenly spaced samples of the run (the legs are rebuilt in closed form from
+        # the pose at every sample, so no sample differs in kind)
         rec.config["max_closure_residual_m"] = closure_residual(
             sim.model, rec.pose[:: max(1, len(t) // 400)]
         )

@@ -193,6 +193,9 @@ class Simulator:
         Clocks and integrator settings.
     record : bool
         Keep the whole run for :meth:`recording` (off saves memory in RL training).
+    model : StewartModel, optional
+        A model already built for the same geometry and inertia (saves the URDF build);
+        one built for other parameters raises ParameterError.
 
     After every :meth:`step` the attributes ``t_s``, ``delta_l_m``, ``reference_delta_l_m``,
     ``error_m``, ``error_integral_ms``, ``current_ma`` (each (6,) but ``t_s``) hold the
