@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import io
 import json
 import shlex
 import shutil
@@ -194,10 +195,14 @@ def _csv_rows(path: Path, keep_below_episode: int) -> list[dict[str, str]]:
 
 
 def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> None:
-    with path.open("w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=fields)
-        w.writeheader()
-        w.writerows(rows)
+    """Rewrite a whole log atomically: a Ctrl-C or kill mid-write leaves the old file whole."""
+    from rl.checkpoint import atomic_write_bytes
+
+    text = io.StringIO(newline="")
+    w = csv.DictWriter(text, fieldnames=fields)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_bytes(path, text.getvalue().encode())
 
 
 def check_args(args: Args) -> str | None:
@@ -279,6 +284,13 @@ def train(args: Args, command: str = "") -> int:
         print(f"resuming {ckpt_path} at episode {agent.episodes} (step {agent.global_step})")
         if agent.config.to_dict() != ddpg_config.to_dict():
             print("note: the checkpoint's DDPG settings are kept; those given now are ignored")
+        if extra.get("env_kwargs") != config["env_kwargs"]:
+            print(
+                "warning: the env settings differ from the checkpoint's; the episodes from "
+                f"now on use the new ones (checkpoint: {extra.get('env_kwargs')}, now: "
+                f"{config['env_kwargs']}), and config.json records only the new ones",
+                file=sys.stderr,
+            )
         if not np.allclose(extra["baseline_max_abs_error_m"], baseline, rtol=1e-9):
             print(
                 "warning: the plant changed since the checkpoint (PID errors "
