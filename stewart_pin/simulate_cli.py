@@ -50,7 +50,7 @@ class Args:
     kd: tuple[float, ...] = (0.1,)
     """Derivative gain(s), mA·s/m: one or six values."""
     duration_s: float = 20.0
-    """Simulated duration, s (the paper's case trajectory is cut there)."""
+    """Simulated duration, s: whole 0.02 s steps past 5 s (a --trajectory file's duration_s wins)."""
     trajectory: Path | None = None
     """JSON trajectory file (overrides --case); see the module docstring."""
     params: Path | None = None
