@@ -358,6 +358,37 @@ class Simulator:
         self._update_outputs()
         self.wall_s += _time.perf_counter() - start
 
+    def _kernel_advance(self, gains, block, n_blocks, substeps, out, cur) -> tuple[int, int]:
+        """One call of the compiled kernel: ``n_blocks`` blocks from ``block``, PID sampled
+        inside, ``substeps`` RK4 substeps per block (0: only sample the PIDs); returns
+        (substeps done, rows recorded into ``out``/``cur``)."""
+        c = self.config
+        return K.advance(
+            self.state,
+            self._pid,
+            gains,
+            self._reference,
+            block,
+            n_blocks,
+            self._pid_every,
+            substeps,
+            c.substep_s,
+            c.pid_period_s,
+            c.derivative_filter_s,
+            c.current_limit_ma,
+            self._m_extra,
+            self._h_extra,
+            self._pk,
+            self._base,
+            self._plat,
+            self._leg0,
+            self._plat_params,
+            self._rec_every,
+            out,
+            cur,
+            self._diag,
+        )
+
     def _advance_blocks(self, gains: np.ndarray, n_blocks: int) -> None:
         c = self.config
         t0 = self.t_s
@@ -367,30 +398,8 @@ class Simulator:
         out = np.empty((n_rec, K.N_STATE))
         cur = np.empty((n_rec, 6))
         if c.integrator == "rk4":
-            done, rows = K.advance(
-                self.state,
-                self._pid,
-                gains,
-                self._reference,
-                self._block,
-                n_blocks,
-                self._pid_every,
-                self._substeps,
-                c.substep_s,
-                c.pid_period_s,
-                c.derivative_filter_s,
-                c.current_limit_ma,
-                self._m_extra,
-                self._h_extra,
-                self._pk,
-                self._base,
-                self._plat,
-                self._leg0,
-                self._plat_params,
-                self._rec_every,
-                out,
-                cur,
-                self._diag,
+            done, rows = self._kernel_advance(
+                gains, self._block, n_blocks, self._substeps, out, cur
             )
             if done < n_sub_total:
                 raise SimulationError(
@@ -418,31 +427,7 @@ class Simulator:
         for b in range(n_blocks):
             block = self._block + b
             # sample the PIDs with the same kernel as the compiled path (no substeps)
-            K.advance(
-                self.state,
-                self._pid,
-                gains,
-                self._reference,
-                block,
-                1,
-                self._pid_every,
-                0,
-                c.substep_s,
-                c.pid_period_s,
-                c.derivative_filter_s,
-                c.current_limit_ma,
-                self._m_extra,
-                self._h_extra,
-                self._pk,
-                self._base,
-                self._plat,
-                self._leg0,
-                self._plat_params,
-                self._rec_every,
-                out[:0],
-                cur[:0],
-                self._diag,
-            )
+            self._kernel_advance(gains, block, 1, 0, out[:0], cur[:0])
             current = self._pid[3].copy()
             args = (
                 current,
