@@ -175,9 +175,22 @@ def load_agent(
     Returns the agent and the checkpoint's ``extra`` dict. Raises CheckpointError for a
     damaged file or one made for another env id or other spaces.
     """
+    payload = load(path)
+    agent = agent_from_payload(payload, env_id, observation_space, action_space, path, device)
+    return agent, payload.get("extra", {})
+
+
+def agent_from_payload(
+    payload: dict[str, Any],
+    env_id: str,
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    path: str | Path,
+    device: str | None = None,
+):
+    """The agent of an already :func:`load`-ed checkpoint (``path`` only names it in errors)."""
     from rl.ddpg import DDPG, DDPGConfig
 
-    payload = load(path)
     check_compatible(payload, env_id, observation_space, action_space, path)
     config = DDPGConfig.from_dict(payload["config"])
     if device is not None:
@@ -191,4 +204,4 @@ def load_agent(
         agent.episodes = counters["episodes"]
     else:
         agent.load_state_dict(state)
-    return agent, payload.get("extra", {})
+    return agent

@@ -65,15 +65,34 @@ def default_policy(case: int) -> Path:
 
 def load_policy_env(policy: Path, record: bool = False):
     """The agent of a policy or checkpoint file and the evaluation env it was trained for."""
-    from rl.checkpoint import load
+    from rl.checkpoint import agent_from_payload, load
     from rl.env import ENV_ID, StewartPIDEnv
 
-    payload = load(policy)
+    payload = load(policy)  # read and checksum-verified once
     kwargs = dict(payload.get("extra", {}).get("env_kwargs", {}))
     env = StewartPIDEnv(**kwargs, record=record)
-    from rl.checkpoint import load_agent
+    agent = agent_from_payload(
+        payload, ENV_ID, env.observation_space, env.action_space, policy, device="cpu"
+    )
+    return agent, env, kwargs
 
-    agent, _ = load_agent(policy, ENV_ID, env.observation_space, env.action_space, device="cpu")
+
+def load_policy_for_case(policy: Path, case: int | None, record: bool = False):
+    """:func:`load_policy_env` for a command line: a missing, damaged or foreign file, or
+    one trained on another case than ``case`` (None: any), raises ValueError with the reason."""
+    from rl.checkpoint import CheckpointError
+
+    if not policy.exists():
+        raise ValueError(
+            f"no policy at {policy}; train one with "
+            f"`stewart-pin train --case {case or 1} --policy-out ...`"
+        )
+    try:
+        agent, env, kwargs = load_policy_env(policy, record=record)
+    except CheckpointError as exc:
+        raise ValueError(str(exc)) from None
+    if case is not None and kwargs.get("case", case) != case:
+        raise ValueError(f"{policy} was trained on case {kwargs.get('case')}, not {case}")
     return agent, env, kwargs
 
 
@@ -107,26 +126,10 @@ def compare(args: Args) -> int:
     torch.set_num_threads(max(1, args.torch_threads))
     torch.set_flush_denormal(True)  # denormal weights/moments slow CPU updates ~6x
     policy = args.policy or default_policy(args.case)
-    if not policy.exists():
-        print(
-            f"stewart-pin compare: no policy at {policy}; train one with "
-            f"`stewart-pin train --case {args.case} --policy-out ...`",
-            file=sys.stderr,
-        )
-        return 2
-    from rl.checkpoint import CheckpointError
-
     try:
-        agent, env, env_kwargs = load_policy_env(policy, record=True)
-    except CheckpointError as exc:
+        agent, env, env_kwargs = load_policy_for_case(policy, args.case, record=True)
+    except ValueError as exc:
         print(f"stewart-pin compare: {exc}", file=sys.stderr)
-        return 2
-    if env_kwargs.get("case", args.case) != args.case:
-        print(
-            f"stewart-pin compare: {policy} was trained on case {env_kwargs.get('case')}, "
-            f"not {args.case}",
-            file=sys.stderr,
-        )
         return 2
     problem = check_options(args, env)
     if problem is not None:

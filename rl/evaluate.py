@@ -38,28 +38,16 @@ def main(argv: list[str]) -> int:
         return 2
     import torch
 
-    from rl.compare import default_policy, load_policy_env, plot_gains
+    from rl.compare import default_policy, load_policy_for_case, plot_gains
     from rl.rollout import rollout
 
     torch.set_num_threads(max(1, args.torch_threads))
     torch.set_flush_denormal(True)  # denormal weights/moments slow CPU updates ~6x
     policy = args.checkpoint or default_policy(args.case or 1)
-    if not policy.exists():
-        print(f"stewart-pin evaluate: no policy or checkpoint at {policy}", file=sys.stderr)
-        return 2
-    from rl.checkpoint import CheckpointError
-
     try:
-        agent, env, env_kwargs = load_policy_env(policy, record=True)
-    except CheckpointError as exc:
+        agent, env, env_kwargs = load_policy_for_case(policy, args.case, record=True)
+    except ValueError as exc:
         print(f"stewart-pin evaluate: {exc}", file=sys.stderr)
-        return 2
-    if args.case is not None and env_kwargs.get("case") != args.case:
-        print(
-            f"stewart-pin evaluate: {policy} was trained on case {env_kwargs.get('case')}, "
-            f"not {args.case}",
-            file=sys.stderr,
-        )
         return 2
     ro = rollout(env, agent.policy)
     rec = ro.recording
