@@ -161,6 +161,22 @@ def _joint(name, kind, parent, child, xyz, rpy, axis=None, limits=None) -> str:
     return text + "  </joint>\n"
 
 
+def _disc_with_hinges(name: str, side: float, radius_m: float, material: str, hinges) -> str:
+    """Visuals of a platform disc (above the hinge plane for side = +1, below for -1) and
+    a sphere at each of its six hinges."""
+    disc = _cylinder(
+        f"{name}_disc",
+        (0.0, 0.0, side * _DISC_THICKNESS_M / 2),
+        radius_m + _DISC_OVERHANG_M,
+        _DISC_THICKNESS_M,
+        material,
+    )
+    return disc + "".join(
+        _sphere(f"{name}_hinge_{i + 1}", hinges[i], _HINGE_RADIUS_M, "hinge_orange")
+        for i in range(6)
+    )
+
+
 def build_urdf(geometry: Geometry | None = None, inertia: Inertia | None = None) -> str:
     """The URDF text of the open tree for ``geometry`` and ``inertia`` (defaults: Table 1).
 
@@ -190,17 +206,7 @@ def build_urdf(geometry: Geometry | None = None, inertia: Inertia | None = None)
         '  <material name="hinge_orange"><color rgba="0.95 0.55 0.1 1"/></material>\n',
     ]
 
-    base_visuals = _cylinder(
-        "base_disc",
-        (0.0, 0.0, -_DISC_THICKNESS_M / 2),
-        g.base_radius_m + _DISC_OVERHANG_M,
-        _DISC_THICKNESS_M,
-        "base_grey",
-    )
-    base_visuals += "".join(
-        _sphere(f"base_hinge_{i + 1}", base_hinges[i], _HINGE_RADIUS_M, "hinge_orange")
-        for i in range(6)
-    )
+    base_visuals = _disc_with_hinges("base", -1.0, g.base_radius_m, "base_grey", base_hinges)
     # The base is fixed: its inertia never enters the dynamics; give it a nominal one.
     parts.append(_link("base", _Body(1.0, (0.0, 0.0, 0.0), (1.0, 1.0, 1.0)), base_visuals))
 
@@ -279,16 +285,8 @@ def build_urdf(geometry: Geometry | None = None, inertia: Inertia | None = None)
     parts.append(
         _joint("platform_free", "floating", "base", "platform", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     )
-    platform_visuals = _cylinder(
-        "platform_disc",
-        (0.0, 0.0, _DISC_THICKNESS_M / 2),
-        g.platform_radius_m + _DISC_OVERHANG_M,
-        _DISC_THICKNESS_M,
-        "platform_blue",
-    )
-    platform_visuals += "".join(
-        _sphere(f"platform_hinge_{i + 1}", platform_hinges[i], _HINGE_RADIUS_M, "hinge_orange")
-        for i in range(6)
+    platform_visuals = _disc_with_hinges(
+        "platform", 1.0, g.platform_radius_m, "platform_blue", platform_hinges
     )
     platform = _Body(m.platform_mass_kg, tuple(m.platform_com_m), tuple(m.platform_inertia_kgm2))
     parts.append(
