@@ -51,6 +51,42 @@ the PID sample adds half a period.  The reference side of the feedforward is the
 evaluated ``2ζ/ω + T/2`` ahead (``lag_compensation``); the measured pressures are used
 as they are.
 
+Preview
+-------
+The reference is known in advance, so the feedforward may look ahead of it
+(``Controller.preview_s``).  The paper's sines start at full slope: the piston velocity
+steps at the motion start, which no plant follows (it needs an infinite acceleration),
+and the feedforward of a step arrives as a step of flow that the spool, the oil columns
+and the platform's modes take ~25 ms to turn into motion.  With preview the
+feedforward inverts a *shaped* reference instead (``preview_mode``):
+
+``"window"`` (default)
+    the reference smoothed by a zero-phase triangular window of half-width ``preview_s``
+    (:class:`PreviewReference`): it reaches ``preview_s`` ahead, so the pistons start
+    moving ``preview_s`` before a velocity step and are up to speed ``preview_s`` after
+    it, along an S-curve whose acceleration is continuous.  A window of zero mean keeps
+    linear pieces of the reference as they are and costs a smooth one almost nothing
+    (a sine's amplitude falls by ``(ωw)²/12``: 3·10⁻⁵ for the paper's case 2 at 12 ms),
+    so away from the steps the feedforward is today's.  The price is a lead at the step:
+    a ramp of slope ``Δv`` smoothed by the window lies ``Δv w/6`` above the ramp at the
+    step, the error the shaped start trades for the ~25 ms lag, and it falls on both
+    sides of the step (before it the pistons move while the reference holds).  The
+    window must stay within the valve's headroom: its acceleration ``Δv/w`` and the force
+    rate ``∝ 1/w²`` need spool opening on top of the motion flow.
+``"shift"``
+    the reference evaluated ``preview_s`` further ahead (on top of the spool-lag lead):
+    a pure time advance, which leads the whole run, not only the step.
+
+``preview_s="auto"`` (the default of ``pid+ff+load+preview``) picks the narrowest window,
+a whole number of PID periods ``T`` from ``max(2 ms, 2 T)`` to 50 ms, for which the reference model of
+``pid+ff+load`` stays off the spool's stop around every velocity step of the reference
+(:meth:`Controller.auto_preview_s`; no step: no preview).  PID keeps the reference itself:
+preview shapes only what is fed forward, and every error is measured against the
+reference.  A window is a whole number of PID periods: the reference model integrates the
+force rate sampled at the PID clock, and the window's three kinks (where the jerk jumps)
+then fall at one phase of that clock, so their sampling errors cancel (at other widths
+the reference model's force is left ~1 kN off for good, and its leakage with it).
+
 The controller's model of the plant (``actuator``, ``inertia``) is a parameter set of its
 own, the plant's by default, so model mismatch can be studied
 (``scripts/model_mismatch.py``).  The current is ``x · i_rated`` of that model; the sum of
@@ -103,15 +139,23 @@ __all__ = [
     "ControlPlan",
     "controller_from_dict",
     "controller_from_file",
+    "PreviewReference",
     "feedforward_current_1",
     "reference_signals",
     "spool_for_demand",
     "spool_for_flows",
 ]
 
-CONTROLLER_NAMES = ("pid", "pid+ff", "pid+ff+load")
+CONTROLLER_NAMES = ("pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview")
 """The controller ladder, in order (see the module docstring)."""
-_MODES = {name: k for k, name in enumerate(CONTROLLER_NAMES)}
+_MODES = {"pid": 0, "pid+ff": 1, "pid+ff+load": 2, "pid+ff+load+preview": 2}
+_DEFAULT_PREVIEW: dict[str, float | str] = {"pid+ff+load+preview": "auto"}
+PREVIEW_MODES = ("window", "shift")
+"""How a feedforward previews the reference (see the module docstring)."""
+PREVIEW_MAX_S = 0.5
+"""Longest preview accepted, s: a wider window smooths the motion itself, not its steps."""
+PREVIEW_AUTO_MAX_S = 0.05
+"""Widest window the automatic choice tries, s."""
 
 SPOOL_UNREACHABLE = 1e3
 """Opening returned when no opening in that direction delivers the demand (the valve's
@@ -359,6 +403,123 @@ def reference_signals(
     return out
 
 
+_GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(8)
+
+
+class PreviewReference:
+    """A reference smoothed by a zero-phase triangular window: what a previewing
+    feedforward inverts (see the module docstring).
+
+    ``pose_s(t) = ∫ T(τ) pose(t + τ) dτ`` with ``T(τ) = (w − |τ|)/w²`` on ``|τ| ≤ w``
+    (``w = window_s``), the reference held at its ends outside ``[0, duration]``.  Pose and
+    velocity are Gauss–Legendre quadratures (8 nodes per piece, pieces split at the
+    window's centre and at the reference's kinks, so each piece is smooth); the
+    acceleration is the exact second difference ``(pose(t+w) − 2 pose(t) + pose(t−w))/w²``
+    (``T''`` is three Dirac pulses), which holds the reference's velocity steps too.
+
+    Has what :func:`reference_signals` and :meth:`Controller.plan` read of a
+    :class:`~stewart_pin.trajectories.Trajectory`: ``geometry``, ``pose_rates``,
+    ``delta_l`` and ``kinks_s`` (the window's edges and centre at every kink of the
+    reference: there the smoothed jerk may jump).
+    """
+
+    def __init__(self, trajectory: Trajectory, window_s: float) -> None:
+        if not (math.isfinite(window_s) and window_s > 0):
+            raise ControllerError(f"PreviewReference.window_s = {window_s!r} must be > 0")
+        self.trajectory = trajectory
+        self.window_s = float(window_s)
+        self.geometry = trajectory.geometry
+        self.name = f"{trajectory.name} (preview window {1e3 * window_s:g} ms)"
+        self._last: tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+
+    @property
+    def kinks_s(self) -> tuple[float, ...]:
+        w = self.window_s
+        return tuple(sorted({k + d for k in self.trajectory.kinks_s for d in (-w, 0.0, w)}))
+
+    def _weighted(
+        self, t: np.ndarray, lo: np.ndarray, hi: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """∫_lo^hi T(τ) (pose, d pose/dt)(t + τ) dτ, one smooth piece per sample."""
+        w = self.window_s
+        half, mid = 0.5 * (hi - lo), 0.5 * (hi + lo)
+        pose = np.zeros((len(t), 6))
+        rate = np.zeros((len(t), 6))
+        for x, wt in zip(_GL_NODES, _GL_WEIGHTS, strict=True):
+            tau = mid + half * x
+            weight = (wt * half * (w - np.abs(tau)) / w**2)[:, None]
+            p, d, _ = self.trajectory.pose_rates(t + tau)
+            pose += weight * p
+            rate += weight * d
+        return pose, rate
+
+    def pose_rates(self, t: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(pose, d pose/dt, d² pose/dt²) of the smoothed reference at ``t`` (N,), (N, 6) each."""
+        ts = np.atleast_1d(np.asarray(t, dtype=float))
+        if self._last is not None and np.array_equal(self._last[0], ts):
+            return self._last[1]
+        w = self.window_s
+        kinks = np.asarray(self.trajectory.kinks_s, dtype=float)
+        # the pieces of the window, one row each: sample, lower and upper end of τ
+        n = len(ts)
+        rows = [np.arange(n)] * 2
+        los = [np.full(n, -w), np.zeros(n)]
+        his = [np.zeros(n), np.full(n, w)]
+        near = np.flatnonzero(np.any(np.abs(ts[:, None] - kinks[None, :]) < w, axis=1))
+        if len(near):  # a kink inside the window: split its pieces there
+            keep = np.ones(len(ts), bool)
+            keep[near] = False
+            rows = [r[keep] for r in rows]
+            los = [x[keep] for x in los]
+            his = [x[keep] for x in his]
+            extra_r, extra_lo, extra_hi = [], [], []
+            for k in near:
+                cuts = sorted(
+                    {-w, 0.0, w} | {float(c - ts[k]) for c in kinks if abs(c - ts[k]) < w}
+                )
+                for lo, hi in zip(cuts[:-1], cuts[1:], strict=False):
+                    extra_r.append(k)
+                    extra_lo.append(lo)
+                    extra_hi.append(hi)
+            rows.append(np.asarray(extra_r, int))
+            los.append(np.asarray(extra_lo))
+            his.append(np.asarray(extra_hi))
+        row, lo_, hi_ = np.concatenate(rows), np.concatenate(los), np.concatenate(his)
+        p, d = self._weighted(ts[row], lo_, hi_)
+        pose = np.zeros((len(ts), 6))
+        rate = np.zeros((len(ts), 6))
+        np.add.at(pose, row, p)
+        np.add.at(rate, row, d)
+        ahead = self.trajectory.pose_rates(ts + w)[0]
+        here = self.trajectory.pose_rates(ts)[0]
+        behind = self.trajectory.pose_rates(ts - w)[0]
+        accel = (ahead - 2.0 * here + behind) / w**2
+        self._last = (ts.copy(), (pose, rate, accel))
+        return pose, rate, accel
+
+    def pose(self, t: ArrayLike) -> np.ndarray:
+        scalar = np.ndim(t) == 0
+        out = self.pose_rates(np.atleast_1d(np.asarray(t, dtype=float)))[0]
+        return out[0] if scalar else out
+
+    def delta_l(self, t: ArrayLike) -> np.ndarray:
+        """Piston displacements ΔL (m) of the smoothed reference at ``t``."""
+        from stewart_pin import kinematics
+
+        return kinematics.inverse_kinematics(self.pose(t), self.geometry)
+
+
+def velocity_steps(trajectory: Trajectory) -> tuple[float, ...]:
+    """The kinks of ``trajectory`` where its pose rate steps (e.g. a sine's start), s."""
+    out = []
+    for k in trajectory.kinks_s:
+        before = trajectory.pose_rates(np.array([k]))[1][0]
+        after = trajectory.pose_rates(np.array([k + 1e-9]))[1][0]
+        if np.max(np.abs(after - before)) > 1e-6:
+            out.append(float(k))
+    return tuple(out)
+
+
 def _segment_gradient(values: np.ndarray, t: np.ndarray, kinks: Iterable[float]) -> np.ndarray:
     """d values / dt on an even grid: central differences, one-sided next to a kink."""
     n = len(t)
@@ -395,6 +556,10 @@ class ControlPlan:
     chamber pressures (Pa) and the spool opening; (1, N_ROWS, 6) zeros under ``pid``."""
     lead_s: float
     """How far ahead of the sample the reference side is evaluated, s."""
+    preview_s: float = 0.0
+    """The preview used (``"auto"`` resolved), s; see :class:`Controller`."""
+    preview_mode: str = "window"
+    """``"window"`` or ``"shift"``."""
 
 
 @dataclass(frozen=True)
@@ -411,17 +576,54 @@ class Controller:
     lag_compensation
         Evaluate the reference side ``2ζ_v/ω_v + T/2`` ahead (spool lag and the sample
         hold); off: at the sample time.
+    preview_s
+        How far the feedforward previews the reference, s, in ``[0, 0.5]``, or
+        ``"auto"`` (the narrowest window within the valve's headroom,
+        :meth:`auto_preview_s`); None: the name's default (``"auto"`` for
+        ``pid+ff+load+preview``, 0 otherwise).  0 is the feedforward without preview.
+        ``pid`` has no feedforward to preview.
+    preview_mode
+        ``"window"``: invert the reference smoothed by a zero-phase triangular window of
+        half-width ``preview_s`` (:class:`PreviewReference`); ``"shift"``: invert it
+        ``preview_s`` ahead.
     """
 
     name: str = "pid"
     actuator: ActuatorParams | None = None
     inertia: Inertia | None = None
     lag_compensation: bool = True
+    preview_s: float | str | None = None
+    preview_mode: str = "window"
 
     def __post_init__(self) -> None:
         if self.name not in _MODES:
             raise ControllerError(
                 f"unknown controller {self.name!r}; known: {', '.join(CONTROLLER_NAMES)}"
+            )
+        if self.preview_mode not in PREVIEW_MODES:
+            raise ControllerError(
+                f"Controller.preview_mode = {self.preview_mode!r}; known: {', '.join(PREVIEW_MODES)}"
+            )
+        preview = self.preview
+        if preview != "auto":
+            if isinstance(preview, bool) or not isinstance(preview, int | float):
+                raise ControllerError(
+                    f"Controller.preview_s = {preview!r} must be a number of seconds or 'auto'"
+                )
+            if not (math.isfinite(preview) and 0.0 <= preview <= PREVIEW_MAX_S):
+                raise ControllerError(
+                    f"Controller.preview_s = {preview!r} must be in [0, {PREVIEW_MAX_S}] s"
+                )
+        if self.mode == 0 and preview != 0:
+            raise ControllerError(
+                f"Controller.preview_s = {preview!r}: 'pid' has no feedforward to preview"
+            )
+        if self.preview_mode == "shift" and preview == "auto":
+            raise ControllerError("Controller.preview_s = 'auto' is for preview_mode 'window'")
+        if preview == "auto" and self.mode < 2:
+            raise ControllerError(
+                f"Controller.preview_s = 'auto' needs the load rung's reference model, "
+                f"not {self.name!r}"
             )
         if self.actuator is not None and not isinstance(self.actuator, ActuatorParams):
             raise ControllerError(
@@ -444,6 +646,13 @@ class Controller:
     @property
     def mode(self) -> int:
         return _MODES[self.name]
+
+    @property
+    def preview(self) -> float | str:
+        """``preview_s`` with the name's default filled in (s, or ``"auto"``)."""
+        if self.preview_s is None:
+            return _DEFAULT_PREVIEW.get(self.name, 0.0)
+        return self.preview_s
 
     def resolved(self, actuator: ActuatorParams, inertia: Inertia) -> Controller:
         """This controller with its model's missing parts taken from the plant's."""
@@ -473,6 +682,24 @@ class Controller:
         packed = self.actuator.packed(geometry.stroke_m)
         if self.mode == 0:
             return ControlPlan(0, packed, np.zeros((1, N_ROWS, 6)), 0.0)
+        preview = self.preview
+        if preview == "auto":
+            preview = self.auto_preview_s(trajectory, pid_period_s, model)
+        assert isinstance(preview, float | int)
+        return self._plan(trajectory, pid_times_s, pid_period_s, model, float(preview))
+
+    def _plan(
+        self,
+        trajectory: Trajectory,
+        pid_times_s: np.ndarray,
+        pid_period_s: float,
+        model: StewartModel,
+        preview_s: float,
+    ) -> ControlPlan:
+        """:meth:`plan` with the preview ``preview_s`` (s) resolved."""
+        assert self.actuator is not None and self.inertia is not None
+        geometry = trajectory.geometry
+        packed = self.actuator.packed(geometry.stroke_m)
         lead = self.lead_s(pid_period_s)
         load = self.mode >= 2
         if load and (model.inertia != self.inertia or model.geometry != geometry):
@@ -480,7 +707,18 @@ class Controller:
 
             model = StewartModel(geometry, self.inertia)
         times = pid_times_s + lead
-        sig = reference_signals(trajectory, times, self.actuator, model, load)
+        shaped: Any = trajectory
+        if preview_s > 0 and self.preview_mode == "window":
+            periods = preview_s / pid_period_s
+            if abs(periods - round(periods)) > 1e-6:
+                raise ControllerError(
+                    f"Controller.preview_s = {preview_s!r} s must be a whole number of PID "
+                    f"periods ({pid_period_s!r} s) for preview_mode 'window'"
+                )
+            shaped = PreviewReference(trajectory, preview_s)
+        elif preview_s > 0:
+            times = times + preview_s
+        sig = reference_signals(shaped, times, self.actuator, model, load)
         table = np.zeros((len(pid_times_s), N_ROWS, 6))
         table[:, ROW_VELOCITY] = sig["velocity_m_s"]
         if load:
@@ -489,7 +727,7 @@ class Controller:
             _, pa0, pb0 = rest_state(self.actuator, sig["force_n"][0], packed[P_SUPPLY])
             pa, pb, leak, x = reference_hydraulics(
                 times,
-                np.ascontiguousarray(trajectory.delta_l(times)),
+                np.ascontiguousarray(shaped.delta_l(times)),
                 np.ascontiguousarray(sig["velocity_m_s"]),
                 np.ascontiguousarray(sig["force_rate_n_s"]),
                 np.ascontiguousarray(pa0),
@@ -499,15 +737,70 @@ class Controller:
             )
             table[:, ROW_LEAK], table[:, ROW_PA], table[:, ROW_PB] = leak, pa, pb
             table[:, ROW_SPOOL] = x
-        return ControlPlan(self.mode, packed, np.ascontiguousarray(table), lead)
+        return ControlPlan(
+            self.mode, packed, np.ascontiguousarray(table), lead, preview_s, self.preview_mode
+        )
 
-    def describe(self) -> dict:
-        """JSON-ready: the name, the lag compensation and the controller's model."""
+    def auto_preview_s(
+        self, trajectory: Trajectory, pid_period_s: float, model: StewartModel
+    ) -> float:
+        """The narrowest preview window within the valve's headroom, s.
+
+        The smallest whole number of PID periods ``T`` in
+        ``[max(2 ms, 2 T), PREVIEW_AUTO_MAX_S]`` for which the
+        reference model of ``pid+ff+load`` (:func:`reference_hydraulics`, the
+        controller's own model of the valves) keeps every spool below its stop from
+        ``PREVIEW_AUTO_MAX_S`` before to 0.1 s after each velocity step of the reference
+        (:func:`velocity_steps`), found by bisection (the opening falls as the window
+        widens).  0 when the reference has no velocity step; the widest window when
+        even that one reaches the stop.  Computed on the reference up to 0.2 s past its
+        last step (the reference model is causal).
+        """
+        if self.mode < 2:
+            raise ControllerError("auto_preview_s needs the load rung's reference model")
+        steps = [k for k in velocity_steps(trajectory) if k < trajectory.duration_s]
+        if not steps:
+            return 0.0
+        assert self.actuator is not None
+        horizon = min(trajectory.duration_s, max(steps) + 0.2)
+        n = int(round(horizon / pid_period_s)) + 1
+        times = np.arange(n) * pid_period_s
+        near = np.zeros(n, bool)
+        for k in steps:
+            near |= (times >= k - PREVIEW_AUTO_MAX_S) & (times <= k + 0.1)
+        stop = self.actuator.packed(trajectory.geometry.stroke_m)[P_XSTOP]
+        lo = int(math.ceil(max(2e-3, 2 * pid_period_s) / pid_period_s - 1e-9))
+        hi = max(lo, int(PREVIEW_AUTO_MAX_S / pid_period_s + 1e-9))
+
+        def fits(k: int) -> bool:
+            plan = self._plan(trajectory, times, pid_period_s, model, k * pid_period_s)
+            return bool(np.abs(plan.table[near, ROW_SPOOL]).max() < stop * (1 - 1e-9))
+
+        if fits(lo):
+            return lo * pid_period_s
+        if not fits(hi):
+            return hi * pid_period_s
+        while hi - lo > 1:  # fits(hi), not fits(lo)
+            mid = (lo + hi) // 2
+            if fits(mid):
+                hi = mid
+            else:
+                lo = mid
+        return hi * pid_period_s
+
+    def describe(self, plan: ControlPlan | None = None) -> dict:
+        """JSON-ready: the name, the lag compensation, the preview (as used by ``plan``
+        when given, ``"auto"`` resolved) and the controller's model."""
         from stewart_pin.params import to_dict
 
+        preview = self.preview
+        if plan is not None and plan.mode > 0:
+            preview = plan.preview_s
         return {
             "name": self.name,
             "lag_compensation": self.lag_compensation,
+            "preview_s": preview,
+            "preview_mode": self.preview_mode,
             "actuator": None if self.actuator is None else to_dict(self.actuator),
             "inertia": None if self.inertia is None else to_dict(self.inertia),
         }
@@ -571,6 +864,8 @@ def controller_from_dict(
     ``data`` has the sections of a ``--params`` file: ``actuator`` and ``inertia`` are the
     controller's model (fields not given keep the plant's values, the plant's being
     ``actuator``, ``inertia``, ``geometry``, ``simulator``, the defaults when None);
+    an optional ``controller`` section sets the :class:`Controller`'s own options
+    (``preview_s``, ``preview_mode``, ``lag_compensation``);
     ``geometry`` and ``simulator`` describe the rig and its clock, which the controller
     shares with the plant: they may only repeat the plant's values.  Raises
     ControllerError for an unknown name or section, another geometry or clock, and a
@@ -587,7 +882,7 @@ def controller_from_dict(
     simulator = simulator or SimulatorConfig()
     if not isinstance(data, dict):
         raise ControllerError(f"{source}: must hold an object of sections, got {data!r}")
-    known = ("actuator", "inertia", "geometry", "simulator")
+    known = ("actuator", "inertia", "geometry", "simulator", "controller")
     unknown = set(data) - set(known)
     if unknown:
         raise ControllerError(f"{source}: unknown section(s) {sorted(unknown)}; known: {known}")
@@ -603,6 +898,23 @@ def controller_from_dict(
                 raise ControllerError(
                     f"{source} is for another {section} than the plant's: " + ", ".join(diff)
                 )
+    options = data.get("controller", {})
+    if not isinstance(options, dict):
+        raise ControllerError(f"{source}: section 'controller' must be an object, got {options!r}")
+    allowed = ("preview_s", "preview_mode", "lag_compensation")
+    unknown = set(options) - set(allowed)
+    if unknown:
+        raise ControllerError(
+            f"{source}: section 'controller' has no field(s) {sorted(unknown)}; fields are {list(allowed)}"
+        )
+    if "lag_compensation" in options and not isinstance(options["lag_compensation"], bool):
+        raise ControllerError(
+            f"{source}: controller.lag_compensation = {options['lag_compensation']!r} must be true or false"
+        )
+    try:
+        controller = dataclasses.replace(controller, **options)
+    except ControllerError as exc:
+        raise ControllerError(f"{source}: {exc}") from None
     return dataclasses.replace(
         controller,
         actuator=_replace_fields(actuator, data.get("actuator", {}), "actuator", source),

@@ -131,7 +131,7 @@ class Recording:
             "actuator": to_dict(sim.actuator),
             "simulator": to_dict(sim.config),
             "trajectory": trajectory_to_dict(sim.trajectory),
-            "controller": sim.controller.describe(),
+            "controller": sim.controller.describe(getattr(sim, "_plan", None)),
             "wall_s": float(sim.wall_s),
             "simulated_s": duration,
             "realtime_factor": duration / sim.wall_s if sim.wall_s > 0 else float("inf"),
