@@ -41,7 +41,7 @@ class Args:
     """Length of the window both paths run for the ratio (sinusoid from t = 0.1 s), s."""
     repeat: int = 3
     """Production repetitions (best taken)."""
-    controller: Literal["pid", "pid+ff", "pid+ff+load"] = "pid"
+    controller: Literal["pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"] = "pid"
     """Controller both paths run."""
 
 

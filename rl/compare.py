@@ -8,9 +8,10 @@ over time under the three controllers, the agent's gains over time (the paper's 
 training log, and ``ladder.png``. The shipped policy of the case is used unless
 ``--policy`` names another.
 
-The ladder (:mod:`stewart_pin.controllers`): PID, best fixed gains, DDPG-PID, ``pid+ff``
-and ``pid+ff+load`` (the paper's gains around the feedforward, the same env otherwise),
-and DDPG-PID on top of ``pid+ff+load`` (the shipped ``rl/policies/case{N}-ff-load``
+The ladder (:mod:`stewart_pin.controllers`): PID, best fixed gains, DDPG-PID, ``pid+ff``,
+``pid+ff+load`` and ``pid+ff+load+preview`` (the paper's gains around the feedforward, the
+same env otherwise; max |e| over t ≥ 5 s, t ≥ 6 s and t ≥ 4 s, the last with the hold
+before the motion, where preview moves the pistons early), and DDPG-PID on top of ``pid+ff+load`` (the shipped ``rl/policies/case{N}-ff-load``
 policy, or ``--ff-policy``; the row is left out, and the report says so, when there is
 none).
 """
@@ -31,6 +32,7 @@ import tyro
 
 from rl.search import SearchConfig
 from stewart_pin.outputs import atomic_savefig
+from stewart_pin.recording import HOLD_WINDOW_S
 
 if TYPE_CHECKING:
     from rl.ddpg import DDPG
@@ -100,11 +102,21 @@ def default_policy(case: int, controller: str = "pid") -> Path:
             seed = json.loads(seeds.read_text())["default_seed"]
             return POLICY_DIR / f"case{case}" / f"seed{seed}" / "policy.pt"
         return POLICY_DIR / f"case{case}" / "policy.pt"
-    suffix = {"pid+ff": "-ff", "pid+ff+load": "-ff-load"}[controller]
+    suffix = {"pid+ff": "-ff", "pid+ff+load": "-ff-load", "pid+ff+load+preview": "-ff-preview"}[
+        controller
+    ]
     return POLICY_DIR / f"case{case}{suffix}" / "policy.pt"
 
 
-LADDER = ("pid", "best_fixed_pid", "ddpg_pid", "pid+ff", "pid+ff+load", "ddpg_pid+ff+load")
+LADDER = (
+    "pid",
+    "best_fixed_pid",
+    "ddpg_pid",
+    "pid+ff",
+    "pid+ff+load",
+    "pid+ff+load+preview",
+    "ddpg_pid+ff+load",
+)
 """The rows of the controller ladder, in order."""
 LADDER_LABELS = {
     "pid": "PID (8000, 0.1, 0.1)",
@@ -112,6 +124,7 @@ LADDER_LABELS = {
     "ddpg_pid": "DDPG-PID",
     "pid+ff": "pid+ff (8000, 0.1, 0.1)",
     "pid+ff+load": "pid+ff+load (8000, 0.1, 0.1)",
+    "pid+ff+load+preview": "pid+ff+load+preview (8000, 0.1, 0.1)",
     "ddpg_pid+ff+load": "DDPG-PID on pid+ff+load",
 }
 
@@ -123,7 +136,7 @@ def ladder_runs(env_kwargs: dict, ff_policy: Path | None, case: int) -> tuple[di
     from rl.rollout import fixed_gains_rollout, rollout
 
     runs = {}
-    for name in ("pid+ff", "pid+ff+load"):
+    for name in ("pid+ff", "pid+ff+load", "pid+ff+load+preview"):
         env = StewartPIDEnv(**{**env_kwargs, "controller": name}, record=True)
         runs[name] = fixed_gains_rollout(env, 8000.0, 0.1, 0.1)
     policy = ff_policy or default_policy(case, "pid+ff+load")
@@ -426,8 +439,14 @@ def compare(args: Args, out: Path) -> int:
             "rows": [k for k in LADDER if k in ladder],
             "missing": ladder_note,
             "window_s": [motion_start, args.steady_from_s],
+            "from_hold_window_s": max(0.0, motion_start - HOLD_WINDOW_S),
             "max_abs_error_m": {
                 k: ladder[k].max_abs_error_m(motion_start).tolist() for k in LADDER if k in ladder
+            },
+            "max_abs_error_from_hold_m": {
+                k: ladder[k].max_abs_error_m(max(0.0, motion_start - HOLD_WINDOW_S)).tolist()
+                for k in LADDER
+                if k in ladder
             },
             "max_abs_error_after_start_m": {
                 k: ladder[k].max_abs_error_m(args.steady_from_s).tolist()
@@ -697,6 +716,23 @@ def ladder_markdown(ladder: dict[str, Any], head: str) -> list[str]:
                 LADDER_LABELS[k], 1e3 * np.array(ladder["max_abs_error_after_start_m"][k]), "{:.4f}"
             )
         )
+    if "max_abs_error_from_hold_m" in ladder:
+        t4 = ladder["from_hold_window_s"]
+        lines += [
+            "",
+            f"Over t >= {t4:g} s (the hold before the motion too, where a previewing feedforward",
+            "starts the pistons early; nothing is hidden before the motion start):",
+            "",
+            head.replace("| |", f"| t >= {t4:g} s |", 1),
+        ]
+        for k in ladder["rows"]:
+            lines.append(
+                _table_row(
+                    LADDER_LABELS[k],
+                    1e3 * np.array(ladder["max_abs_error_from_hold_m"][k]),
+                    "{:.4f}",
+                )
+            )
     if ladder["missing"]:
         lines += ["", f"(DDPG-PID on pid+ff+load left out: {ladder['missing']}.)"]
     return lines
@@ -713,12 +749,14 @@ def plot_ladder(path: Path, case: int, runs: dict, motion_start: float) -> str:
     keys = [k for k in LADDER if k in runs]
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(12, 4.2))
     x = np.arange(len(keys))
+    hold = max(0.0, motion_start - HOLD_WINDOW_S)
     for off, start, label in (
-        (-0.2, motion_start, f"t >= {motion_start:g} s"),
-        (0.2, motion_start + 1, f"t >= {motion_start + 1:g} s"),
+        (-0.27, hold, f"t >= {hold:g} s"),
+        (0.0, motion_start, f"t >= {motion_start:g} s"),
+        (0.27, motion_start + 1, f"t >= {motion_start + 1:g} s"),
     ):
         ax0.bar(
-            x + off, [1e3 * runs[k].max_abs_error_m(start).max() for k in keys], 0.4, label=label
+            x + off, [1e3 * runs[k].max_abs_error_m(start).max() for k in keys], 0.27, label=label
         )
     ax0.set_yscale("log")
     ax0.set_xticks(x, [LADDER_LABELS[k] for k in keys], rotation=25, ha="right", fontsize=7)

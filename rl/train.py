@@ -152,7 +152,7 @@ class Args:
     """Stop (checkpointed, resumable) after this many seconds of wall time; 0: no limit."""
     quiet: bool = False
     """No progress bar."""
-    controller: Literal["pid", "pid+ff", "pid+ff+load"] = "pid"
+    controller: Literal["pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"] = "pid"
     """The controller whose PID gains the agent schedules (the env's ``controller``): the
     paper's PID, or the PID around the flow / flow-and-load feedforward."""
 

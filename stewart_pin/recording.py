@@ -32,8 +32,11 @@ if TYPE_CHECKING:
     from stewart_pin.model import StewartModel
     from stewart_pin.simulator import Simulator
 
-__all__ = ["Recording", "RecordingError", "SIGNALS", "AFTER_START_S"]
+__all__ = ["Recording", "RecordingError", "SIGNALS", "AFTER_START_S", "HOLD_WINDOW_S"]
 
+HOLD_WINDOW_S = 1.0
+"""How long before the motion start the ``from_hold`` error window opens, s (t ≥ 4 s
+for the paper's cases: past the rise, the hold where a previewing feedforward moves)."""
 AFTER_START_S = 1.0
 """``max_abs_error_after_start_m`` starts this long after the motion start, s: past the
 transient of the reference's velocity step there (the paper's sines start at full slope)."""
@@ -210,6 +213,9 @@ class Recording:
         cylinder over t ≥ ``start_s`` (the motion start); ``max_abs_error_after_start_m``
         over t ≥ ``start_s + after_start_s`` (past the transient of the reference's
         velocity step at the motion start; left out if the run ends before);
+        ``max_abs_error_from_hold_m`` over t ≥ ``start_s − HOLD_WINDOW_S`` (the hold before
+        the motion starts too, where a previewing feedforward moves early; left out if
+        that is before the run);
         ``max_spool_opening`` (fraction of the rated opening) and currents over the whole
         run.
         """
@@ -222,6 +228,10 @@ class Recording:
                 "after_start_window_s": after,
                 "max_abs_error_after_start_m": self.max_abs_error_m(after).tolist(),
             }
+        hold = start_s - HOLD_WINDOW_S
+        if hold >= 0.0:
+            late["from_hold_window_s"] = hold
+            late["max_abs_error_from_hold_m"] = self.max_abs_error_m(hold).tolist()
         return {
             "controller": self.config.get("controller", {}).get("name", "pid"),
             "window_start_s": start_s,

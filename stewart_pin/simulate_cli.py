@@ -24,7 +24,9 @@ A trajectory file holds the dict of :func:`stewart_pin.trajectories.trajectory_t
 ``"inertia"`` (Inertia), ``"geometry"`` (Geometry); unknown fields are an error.  A
 controller parameters file has the same schema: its ``"actuator"`` and ``"inertia"`` are
 the controller's model of the plant (fields it leaves out are the plant's), its
-``"geometry"`` and ``"simulator"`` may only repeat the plant's
+``"geometry"`` and ``"simulator"`` may only repeat the plant's, and an optional
+``"controller"`` section sets ``preview_s`` (s or ``"auto"``), ``preview_mode``
+(``"window"``/``"shift"``) and ``lag_compensation``
 (:func:`stewart_pin.controllers.controller_from_file`).
 """
 
@@ -51,9 +53,10 @@ class Args:
 
     case: Literal[1, 2] = 2
     """The paper's case: 1 (0.03 m / 1.72°, 0.15π rad/s) or 2 (0.06 m / 3.44°, 0.525π rad/s)."""
-    controller: Literal["pid", "pid+ff", "pid+ff+load"] = "pid"
+    controller: Literal["pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"] = "pid"
     """Controller: the fixed-gain PID, plus the valve-inverting flow feedforward, plus the
-    load (inverse dynamics) feedforward (the learned DDPG-PID runs with `stewart-pin evaluate`)."""
+    load (inverse dynamics) feedforward, plus a preview of the reference within the valve's
+    headroom (the learned DDPG-PID runs with `stewart-pin evaluate`)."""
     controller_params: Path | None = None
     """JSON file of the controller's model of the plant, the --params schema (default: the plant's)."""
     out: Path = Path("out/simulate")
@@ -250,6 +253,16 @@ def _simulate(args: Args, out: Path) -> int:
         f"{traj.name}, {args.controller}: max |error| over t >= {traj.motion_start_s:g} s (mm): "
         + " ".join(f"{v * 1e3:.3f}" for v in metrics["max_abs_error_m"])
     )
+    if "max_abs_error_from_hold_m" in metrics:
+        print(
+            f"  over t >= {metrics['from_hold_window_s']:g} s (mm): "
+            + " ".join(f"{v * 1e3:.4f}" for v in metrics["max_abs_error_from_hold_m"])
+        )
+    preview = rec.config["controller"].get("preview_s", 0.0)
+    if preview:
+        print(
+            f"  feedforward preview: {1e3 * preview:g} ms ({rec.config['controller']['preview_mode']})"
+        )
     if "max_abs_error_after_start_m" in metrics:
         print(
             f"  over t >= {metrics['after_start_window_s']:g} s (mm): "

@@ -51,7 +51,7 @@ class Args:
     policy: Path | None = None
     """Trained DDPG-PID policy for --live (default: the fixed gains of --controller); it runs
     on the controller it was trained on."""
-    controller: Literal["pid", "pid+ff", "pid+ff+load"] = "pid"
+    controller: Literal["pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"] = "pid"
     """Controller for --live with the paper's gains: PID, plus the flow feedforward, plus the load."""
     controller_params: Path | None = None
     """JSON file of the controller's model of the plant for --live (the --params schema)."""
