@@ -217,3 +217,18 @@ def test_controller_params_file_sets_the_preview(tmp_path):
     path.write_text(json.dumps({"controller": {"lag_compensation": "yes"}}))
     with pytest.raises(ControllerError, match="must be true or false"):
         controller_from_file("pid+ff+load", path)
+
+
+def test_the_env_runs_the_previewing_controller():
+    from rl.env import StewartPIDEnv, action_from_gains
+
+    env = StewartPIDEnv(case=2, duration_s=5.3, agent_start_s=4.0, controller="pid+ff+load+preview")
+    assert env.controller.name == "pid+ff+load+preview"
+    env.reset(seed=0)
+    action = action_from_gains(8000.0, 0.1, 0.1, env.gain_box).astype(np.float32)
+    worst, done = 0.0, False
+    while not done:
+        _, _, term, trunc, info = env.step(action)
+        worst, done = max(worst, np.abs(info["error_m"]).max()), term or trunc
+    assert env.simulator._plan.preview_s > 0
+    assert worst < 0.5e-3
