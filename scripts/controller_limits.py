@@ -17,10 +17,20 @@ For ``pid``, ``pid+ff`` and ``pid+ff+load`` (paper gains, controller model = pla
   plant), controller model = that plant;
 * the motion start shown by removing it: the case at half amplitude, once as the paper's
   sine (a velocity step of ``aω/2``) and once as ``(a/2)(1 − cos ωt')`` (the same
-  frequency and peak velocity, no step): worst-cylinder max |e| in both windows.
+  frequency and peak velocity, no step): worst-cylinder max |e| in both windows;
+* **preview** — what previewing the reference buys and what bounds it: ``pid+ff+load``
+  (and ``pid+ff``) with the zero-phase window of half-width 0…20 ms and with a pure
+  time shift of 3…10 ms (``Controller.preview_s``, ``preview_mode``): worst-cylinder max
+  |e| over t ≥ 4 s (the hold before the start included: preview moves the pistons
+  early), over [4, 5) s alone, t ≥ 5 s and t ≥ 6 s, the largest opening the reference
+  model asks for around the start (1 = the spool's stop) and the plant's; and the
+  window ``pid+ff+load+preview`` picks (``"auto"``).
+
+Every run measures the error against the reference itself (preview only shapes what is
+fed forward).
 
 Run: ``python scripts/controller_limits.py --out out/limits`` (writes ``limits.json``,
-``limits.md`` and ``limits.png``; ~15 s).
+``limits.md`` and ``limits.png``; ~2 min).
 """
 
 from __future__ import annotations
@@ -51,7 +61,7 @@ def analyse(case: int) -> tuple[dict, dict]:
     traj = paper_case(case)
     start = traj.motion_start_s
     runs, result = {}, {"case": case, "controllers": {}}
-    for name in ("pid", "pid+ff", "pid+ff+load"):
+    for name in ("pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"):
         sim = Simulator(traj, model=model, controller=name)
         sim.run()
         rec = sim.recording()
@@ -92,14 +102,61 @@ def analyse(case: int) -> tuple[dict, dict]:
             "rms_near_reversals_m": np.sqrt(np.mean(e[near] ** 2, axis=0)).tolist(),
             "rms_elsewhere_m": np.sqrt(np.mean(e[away] ** 2, axis=0)).tolist(),
         }
-        if name == "pid+ff+load":
+        if name.startswith("pid+ff+load"):
             entry["reference_model_max_spool_opening"] = (
                 np.abs(sim._plan.table[:, ROW_SPOOL]).max(axis=0).tolist()
             )
         result["controllers"][name] = entry
+    result["preview"] = preview_scan(case, model)
     result["without_the_step"] = step_free(case, model)
     result["larger_valve"] = larger_valve(case, model)
     return result, runs
+
+
+PREVIEW_WINDOWS_S = (0.0, 0.002, 0.004, 0.006, 0.008, 0.009, 0.010, 0.011, 0.012, 0.015, 0.020)
+PREVIEW_SHIFTS_S = (0.003, 0.006, 0.010)
+
+
+def preview_scan(case: int, model) -> dict:
+    """Worst-cylinder max |e| (m) in four windows and the openings, per preview variant."""
+    from stewart_pin.controllers import Controller
+
+    traj = paper_case(case)
+    start = traj.motion_start_s
+    variants = [("pid+ff+load", w, "window") for w in PREVIEW_WINDOWS_S]
+    variants += [("pid+ff+load", s, "shift") for s in PREVIEW_SHIFTS_S]
+    variants += [("pid+ff", w, "window") for w in (0.0, 0.011)]
+    variants += [("pid+ff+load+preview", None, "window")]
+    rows = []
+    for name, preview, mode in variants:
+        sim = Simulator(
+            traj, model=model, controller=Controller(name, preview_s=preview, preview_mode=mode)
+        )
+        sim.run()
+        rec = sim.recording()
+        t = rec.t_s
+        hold = (t >= start - 1.0) & (t < start)
+        near = (np.arange(len(sim._plan.table)) * sim.config.pid_period_s >= start - 0.05) & (
+            np.arange(len(sim._plan.table)) * sim.config.pid_period_s <= start + 0.1
+        )
+        rows.append(
+            {
+                "controller": name,
+                "preview_s": sim._plan.preview_s,
+                "preview_mode": mode,
+                "from_hold_m": float(rec.max_abs_error_m(start - 1.0).max()),
+                "hold_only_m": float(np.abs(rec.error_m[hold]).max()),
+                "from_start_m": float(rec.max_abs_error_m(start).max()),
+                "after_start_m": float(rec.max_abs_error_m(start + 1.0).max()),
+                "reference_model_opening_at_start": float(
+                    np.abs(sim._plan.table[near, ROW_SPOOL]).max()
+                )
+                if name != "pid+ff"
+                else None,
+                "plant_max_opening": float(np.abs(rec.spool).max()),
+            }
+        )
+    return {"rows": rows}
 
 
 def larger_valve(case: int, model) -> dict:
@@ -204,14 +261,38 @@ def markdown(result: dict) -> str:
     ]
     for label, (e5, e6, x) in result["larger_valve"].items():
         lines.append(f"| {label} | {1e3 * e5:.3f} | {1e3 * e6:.4f} | {x:.3f} |")
+    lines += [
+        "",
+        "## Preview of the reference",
+        "",
+        "Worst-cylinder max |e| (mm) against the reference itself; t >= 4 s includes the hold",
+        "before the motion, where a previewing feedforward moves the pistons early.",
+        "Reference-model opening: the largest the load rung's reference model asks for within",
+        "[-50, +100] ms of the start (1 = the spool's stop: above it the model saturates).",
+        "",
+        "| controller | preview | t >= 4 s | [4, 5) s | t >= 5 s | t >= 6 s | reference-model opening | plant max opening |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in result["preview"]["rows"]:
+        opening = r["reference_model_opening_at_start"]
+        lines.append(
+            f"| {r['controller']} | {1e3 * r['preview_s']:g} ms {r['preview_mode']} | "
+            f"{1e3 * r['from_hold_m']:.4f} | {1e3 * r['hold_only_m']:.4f} | "
+            f"{1e3 * r['from_start_m']:.4f} | {1e3 * r['after_start_m']:.4f} | "
+            f"{'' if opening is None else f'{opening:.3f}'} | {r['plant_max_opening']:.3f} |"
+        )
     lines += ["", "## Spool headroom", "", head]
     for name, r in c.items():
         lines.append(row(f"{name}: max spool opening", r["max_spool_opening"], "{:.3f}"))
         lines.append(row(f"{name}: max |i| (mA)", r["max_abs_current_ma"], "{:.1f}"))
-    r = c["pid+ff+load"]
-    lines.append(
-        row("reference model: max opening", r["reference_model_max_spool_opening"], "{:.3f}")
-    )
+    for name in ("pid+ff+load", "pid+ff+load+preview"):
+        lines.append(
+            row(
+                f"{name} reference model: max opening",
+                c[name]["reference_model_max_spool_opening"],
+                "{:.3f}",
+            )
+        )
     lines += [""] + [
         f"- {name}: share of samples at the ±40 mA limit (t ≥ 5 s): {100 * r['saturated_share']:.2f} %"
         for name, r in c.items()
