@@ -125,6 +125,13 @@ def test_train_resume_evaluate_compare(tmp_path):
     for fig in ("errors.png", "gains.png", "reductions.png", "reward_curve.png"):
         assert (cmp_out / fig).exists()
     assert "## Verdict" in (cmp_out / "report.md").read_text()
+    # the ladder: the feedforward rungs, preview included, in three windows (t >= 4 s too)
+    ladder = summary["ladder"]
+    assert {"pid+ff", "pid+ff+load", "pid+ff+load+preview"} <= set(ladder["rows"])
+    assert ladder["from_hold_window_s"] == 4.0
+    for key in ("max_abs_error_m", "max_abs_error_after_start_m", "max_abs_error_from_hold_m"):
+        assert len(ladder[key]["pid+ff+load+preview"]) == 6
+    assert "Over t >= 4 s" in (cmp_out / "report.md").read_text()
 
 
 @pytest.mark.parametrize("command", ["train", "evaluate", "compare"])
