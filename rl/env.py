@@ -347,10 +347,11 @@ class StewartPIDEnv(gym.Env):
     * ``simulator_kwargs`` (dict): passed to the Simulator (``actuator``, ``geometry``,
       ``inertia``, ``config``: the plant as calibrated by the simulator layer by default).
     * ``controller`` (str, ``"pid"``): the controller whose PID gains the agent schedules
-      (:mod:`stewart_pin.controllers`): ``"pid"`` (the paper's), ``"pid+ff"`` or
-      ``"pid+ff+load"`` (the gains act around that feedforward, which the agent does not
-      see or change). ``controller_params`` (dict | None): the controller's model of the
-      plant, the sections of a ``--params`` file (None: the plant's).
+      (:mod:`stewart_pin.controllers`): ``"pid"`` (the paper's), ``"pid+ff"``,
+      ``"pid+ff+load"`` or ``"pid+ff+load+preview"`` (the gains act around that
+      feedforward, which the agent does not see or change). ``controller_params`` (dict |
+      None): the controller's model of the plant, the sections of a ``--params`` file
+      (None: the plant's), and a ``controller`` section for its options (``preview_s``).
     * ``record`` (bool, False): keep the whole run in the simulator (``env.simulator.recording()``).
     * ``render_mode`` (None, "rgb_array" or "human").
     """
