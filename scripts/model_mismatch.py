@@ -4,11 +4,12 @@ The plant stays as calibrated; only the controller's own parameter set
 (:class:`stewart_pin.controllers.Controller`, ``--controller-params`` on the command line)
 is changed: rated flow ±5 %, bulk modulus ±30 %, payload +10 % (mass and inertia),
 dead volumes ×2, seal friction ignored.  For each, the worst-cylinder max |e| over
-t ≥ 5 s and t ≥ 6 s under ``pid+ff`` and ``pid+ff+load`` (the paper's PID gains around
-them), and the paper's PID for scale.
+t ≥ 5 s and t ≥ 6 s under ``pid+ff``, ``pid+ff+load`` and ``pid+ff+load+preview`` (the
+paper's PID gains around them; the preview's window is chosen with the controller's own,
+mismatched, model), and the paper's PID for scale.
 
 Run: ``python scripts/model_mismatch.py --case 2 --out out/mismatch`` (writes
-``mismatch.json`` and ``mismatch.md``, the README's table; ~20 s per case).
+``mismatch.json`` and ``mismatch.md``, the controllers guide's table; ~2 min per case).
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ from stewart_pin.model import StewartModel
 from stewart_pin.params import Inertia
 from stewart_pin.simulator import Simulator
 from stewart_pin.trajectories import paper_case
+
+RUNGS = ("pid+ff", "pid+ff+load", "pid+ff+load+preview")
+"""The feedforward rungs of the study."""
 
 
 @dataclass
@@ -81,6 +85,7 @@ def study(case: int, model: StewartModel | None = None) -> dict:
         sim.run()
         rec = sim.recording()
         return {
+            "preview_s": sim._plan.preview_s,
             "max_abs_error_m": rec.max_abs_error_m(start).tolist(),
             "max_abs_error_after_start_m": rec.max_abs_error_m(start + 1.0).tolist(),
             "max_abs_current_ma": float(np.abs(rec.current_ma).max()),
@@ -88,10 +93,7 @@ def study(case: int, model: StewartModel | None = None) -> dict:
 
     rows["PID (paper gains), for scale"] = {"pid": run("pid")}
     for label, (act, ine) in tqdm(variants(plant_a, plant_i).items(), desc=f"case {case}"):
-        rows[label] = {
-            name: run(Controller(name, actuator=act, inertia=ine))
-            for name in ("pid+ff", "pid+ff+load")
-        }
+        rows[label] = {name: run(Controller(name, actuator=act, inertia=ine)) for name in RUNGS}
     return {"case": case, "windows_s": [start, start + 1.0], "rows": rows}
 
 
@@ -101,21 +103,29 @@ def markdown(result: dict) -> str:
         f"Case {result['case']}: worst-cylinder max |e| (mm) with the controller's model off "
         "(plant unchanged, paper PID gains around the feedforward)",
         "",
-        f"| controller's model | pid+ff, t ≥ {t5:g} s | pid+ff, t ≥ {t6:g} s "
-        f"| pid+ff+load, t ≥ {t5:g} s | pid+ff+load, t ≥ {t6:g} s |",
-        "|---|---|---|---|---|",
+        "| controller's model | "
+        + " | ".join(f"{name}, t ≥ {t5:g} s | {name}, t ≥ {t6:g} s" for name in RUNGS)
+        + " | preview window |",
+        "|---|" + "---|" * (2 * len(RUNGS) + 1),
     ]
     for label, runs in result["rows"].items():
         if "pid" in runs:
             r = runs["pid"]
             e5, e6 = max(r["max_abs_error_m"]), max(r["max_abs_error_after_start_m"])
-            lines.append(f"| {label} | {1e3 * e5:.3f} | {1e3 * e6:.3f} | | |")
+            lines.append(
+                f"| {label} | {1e3 * e5:.3f} | {1e3 * e6:.3f} |" + " |" * (2 * len(RUNGS) - 1)
+            )
             continue
         cells = []
-        for name in ("pid+ff", "pid+ff+load"):
+        for name in RUNGS:
             r = runs[name]
             cells += [max(r["max_abs_error_m"]), max(r["max_abs_error_after_start_m"])]
-        lines.append(f"| {label} | " + " | ".join(f"{1e3 * v:.3f}" for v in cells) + " |")
+        window = runs["pid+ff+load+preview"]["preview_s"]
+        lines.append(
+            f"| {label} | "
+            + " | ".join(f"{1e3 * v:.3f}" for v in cells)
+            + f" | {1e3 * window:g} ms |"
+        )
     return "\n".join(lines) + "\n"
 
 
