@@ -58,8 +58,10 @@ from scipy.integrate import solve_ivp
 
 from stewart_pin import hydraulics, kinematics
 from stewart_pin import sim_kernels as K
+from stewart_pin import step_kernels as SK
 from stewart_pin.controllers import Controller
 from stewart_pin.hydraulics import ActuatorParams
+from stewart_pin.leg_kernels import leg_dynamics_into, packed_legs
 from stewart_pin.params import Geometry, Inertia, ParameterError
 from stewart_pin.pid import PAPER_GAINS
 from stewart_pin.trajectories import Trajectory, paper_case
@@ -140,6 +142,13 @@ class SimulatorConfig:
     """Distance from an end stop within which ``end_stop_refine`` applies, m."""
     mechanics_period_s: float = 0.02
     """Refresh period of the legs' share of the closed-chain dynamics, s."""
+    leg_dynamics: str = "compiled"
+    """Who computes the legs' share at each refresh: ``"compiled"`` (the numba
+    Newton–Euler of :mod:`stewart_pin.leg_kernels`, inside the compiled agent step: one
+    call from Python per agent step) or ``"pinocchio"`` (Pinocchio's closed-chain
+    ``reduced_dynamics`` minus the rigid platform, from Python between compiled calls; the
+    reference the compiled one is held against, ``tests/test_leg_kernels.py``: 1e-13
+    relative).  The two give the same run to round-off."""
     record_period_s: float = 1e-3
     """Recording interval, s (a multiple of ``substep_s``)."""
     integrator: str = "rk4"
@@ -174,6 +183,12 @@ class SimulatorConfig:
     def __post_init__(self) -> None:
         validate(self, self.RANGES)
         require(self, "integrator", self.integrator in ("rk4", "scipy"), "'rk4' or 'scipy'")
+        require(
+            self,
+            "leg_dynamics",
+            self.leg_dynamics in ("compiled", "pinocchio"),
+            "'compiled' or 'pinocchio'",
+        )
         c = "SimulatorConfig."
         _whole(self.agent_step_s / self.pid_period_s, f"{c}agent_step_s / pid_period_s")
         chunk = min(self.pid_period_s, self.mechanics_period_s)
@@ -272,7 +287,11 @@ class Simulator:
         self._plat_params = np.array(
             [ine.platform_mass_kg, *ine.platform_inertia_kgm2, *ine.platform_com_m], dtype=float
         )
+        self._lp = packed_legs(self.geometry, self.inertia)
+        self._dl = np.empty(6)
+        self._no_states, self._no_currents = np.empty((0, K.N_STATE)), np.empty((0, 6))
         c = self.config
+        self._fused = c.integrator == "rk4" and c.leg_dynamics == "compiled"
         self._block_s = min(c.pid_period_s, c.mechanics_period_s, c.agent_step_s)
         self._substeps = _whole(self._block_s / c.substep_s, "block / substep")
         self._rec_every = _whole(c.record_period_s / c.substep_s, "record / substep")
@@ -360,15 +379,26 @@ class Simulator:
             self._buf.current.append(np.zeros((1, 6)))
 
     def _refresh_mechanics(self) -> None:
+        """The legs' share ΔM, Δh at the current state, by ``config.leg_dynamics``."""
         pose, twist = self.state[0:6].copy(), self.state[6:12].copy()
+        if self.config.leg_dynamics == "compiled":
+            self._m_extra, self._h_extra = np.empty((6, 6)), np.empty(6)
+            if not leg_dynamics_into(
+                pose, twist, self._base, self._plat, self._lp, self._m_extra, self._h_extra
+            ):
+                self.model.reduced_dynamics(pose, twist)  # raises the model's ModelError
+                raise SimulationError(self.t_s, f"singular leg at pose {pose}")
+            return
         m_full, h_full = self.model.reduced_dynamics(pose, twist)
         m_p, h_p = K.platform_dynamics(pose, twist, self._plat_params)
         self._m_extra = np.ascontiguousarray(m_full - m_p)
         self._h_extra = np.ascontiguousarray(h_full - h_p)
 
-    def _update_outputs(self) -> None:
-        dl, _, _ = K.legs(self.state[0:6], self.state[6:12], self._base, self._plat, self._leg0)
-        self.delta_l_m = dl
+    def _update_outputs(self, dl: np.ndarray | None = None) -> None:
+        if dl is None:
+            K.legs_into(self.state, self._base, self._plat, self._leg0, self._dl)
+            dl = self._dl
+        self.delta_l_m = dl.copy()
         k = int(round(self.t_s / self.config.pid_period_s))
         if k < len(self._reference):
             self.reference_delta_l_m = self._reference[k].copy()
@@ -405,6 +435,10 @@ class Simulator:
                 f"a step would run past the trajectory's duration {self.trajectory.duration_s} s",
             )
         start = _time.perf_counter()
+        if self._fused:
+            self._fused_step(gains)
+            self.wall_s += _time.perf_counter() - start
+            return
         left = self._blocks_per_step
         while left > 0:
             if self._block % self._mech_every == 0 and self._block > 0:
@@ -414,6 +448,73 @@ class Simulator:
             left -= n
         self._update_outputs()
         self.wall_s += _time.perf_counter() - start
+
+    def _fused_step(self, gains: np.ndarray) -> None:
+        """One agent step in one compiled call (:func:`stewart_pin.step_kernels.advance_refreshed`):
+        the legs' dynamics refreshed inside, at the same blocks as :meth:`step`'s loop."""
+        c = self.config
+        n_blocks = self._blocks_per_step
+        first = self._block * self._substeps
+        if self.record:
+            n_rec = (first + n_blocks * self._substeps) // self._rec_every - first // self._rec_every
+            out, cur = np.empty((n_rec, K.N_STATE)), np.empty((n_rec, 6))
+        else:
+            out, cur = self._no_states, self._no_currents
+        t0 = self.t_s
+        status, done, rows = SK.advance_refreshed(
+            self.state,
+            self._pid,
+            gains,
+            self._reference,
+            self._block,
+            n_blocks,
+            self._pid_every,
+            self._mech_every,
+            self._substeps,
+            c.substep_s,
+            c.pid_period_s,
+            c.derivative_filter_s,
+            c.current_limit_ma,
+            self._plan.mode,
+            self._plan.table,
+            self._plan.packed,
+            self._m_extra,
+            self._h_extra,
+            self._lp,
+            self._pk,
+            self._base,
+            self._plat,
+            self._leg0,
+            self._plat_params,
+            self._rec_every,
+            out,
+            cur,
+            self._diag,
+            c.end_stop_refine,
+            c.end_stop_margin_m,
+            END_STOP_FAILURE_M,
+            self._dl,
+        )
+        if self.record and rows > 0:
+            self._buf.t.append(
+                (np.arange(first // self._rec_every + 1, first // self._rec_every + rows + 1))
+                * c.record_period_s
+            )
+            self._buf.state.append(out[:rows].copy())
+            self._buf.current.append(cur[:rows].copy())
+        if status == SK.STATUS_NON_FINITE:
+            raise SimulationError(
+                t0 + done * c.substep_s,
+                f"non-finite state (or singular mass matrix) in an RK4 step; last finite state {self._describe()}",
+            )
+        if status == SK.STATUS_SINGULAR_LEG:
+            self._block += done // self._substeps
+            self.t_s = self._block * self._block_s
+            self._refresh_mechanics()  # raises, naming the leg
+        self._block += done // self._substeps
+        self.t_s = self._block * self._block_s
+        self._check_state()
+        self._update_outputs(self._dl)
 
     def _kernel_advance(self, gains, block, n_blocks, substeps, out, cur) -> tuple[int, int]:
         """One call of the compiled kernel: ``n_blocks`` blocks from ``block``, PID sampled
