@@ -2,11 +2,13 @@
 
 A :class:`gymnasium.vector.VectorEnv` (Gymnasium 1.x semantics) whose sub-environments
 are :class:`~rl.env.StewartPIDEnv` plants. Per agent step it maps the N actions to gains
-at once, refreshes each plant's held leg dynamics (Pinocchio, one call per plant and
-mechanics period, as the single env does), advances all plants through the compiled
-:func:`stewart_pin.sim_kernels.advance_many` (the single simulator's kernel in a loop over
-plants, one call from Python) and computes observations, rewards and terminations as
-arrays. Observations, rewards, terminations and truncations equal those of N single envs
+at once, advances all plants through the whole agent step in one compiled call
+(:func:`stewart_pin.step_kernels.advance_many_refreshed`: the single simulator's compiled
+step, held leg dynamics refreshed inside, in a loop over plants) and computes
+observations, rewards and terminations as arrays.  With ``leg_dynamics="pinocchio"`` (a
+:class:`~stewart_pin.simulator.SimulatorConfig` clock the batch shares) the legs'
+dynamics are refreshed by Pinocchio from Python, one call per plant and mechanics period,
+between calls of :func:`stewart_pin.sim_kernels.advance_many`, as the single env does then. Observations, rewards, terminations and truncations equal those of N single envs
 to 1e-12 (``tests/test_rl_vector_env.py``).
 
 Plants in one batch may differ in trajectory (``case``, ``trajectory``, ``duration_s``,
@@ -46,6 +48,7 @@ _CLOCKS = (
     "pid_period_s",
     "substep_s",
     "mechanics_period_s",
+    "leg_dynamics",
     "current_limit_ma",
     "derivative_filter_s",
 )
@@ -184,7 +187,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         self._plat = np.stack([x._plat for x in sims])
         self._leg0 = np.stack([x._leg0 for x in sims])
         self._pp = np.stack([x._plat_params for x in sims])
+        self._lp = np.stack([x._lp for x in sims])
         self._models = [x.model for x in sims]
+        # the legs' dynamics refreshed inside the compiled call, or (leg_dynamics =
+        # "pinocchio", shared by the batch) by Pinocchio from Python between calls
+        self._fused = c0.leg_dynamics == "compiled"
         rows = max(len(x._reference) for x in sims)
         self._refs = np.zeros((n, rows, 6))
         self._ref_rows = np.zeros(n, np.int64)
@@ -201,6 +208,7 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         self._blocks = np.zeros(n, np.int64)
         self._gains = np.zeros((n, 3, 6))
         self._done = np.zeros(n, np.int64)
+        self._status = np.zeros(n, np.int64)
         self._dl = np.zeros((n, 6))
         self._built = True
 
@@ -228,7 +236,7 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         self._blocks[j] = sim._block
 
     def _refresh_mechanics(self, j: int) -> None:
-        """The single simulator's ``_refresh_mechanics`` on plant ``j``'s batch state."""
+        """The single simulator's Pinocchio ``_refresh_mechanics`` on plant ``j``'s batch state."""
         from stewart_pin import sim_kernels as K
 
         pose, twist = self._states[j, 0:6].copy(), self._states[j, 6:12].copy()
@@ -333,7 +341,9 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
             self._gains[stepping] = gains[stepping].reshape(-1, 3, 6)
             active = stepping.copy()
             cfg = self._cfg
-            for _ in range(self._segments):
+            if self._fused:
+                self._fused_step(active, failure)
+            for _ in range(0 if self._fused else self._segments):
                 due = active & (self._blocks % self._mech_every == 0) & (self._blocks > 0)
                 for j in np.flatnonzero(due).tolist():
                     self._refresh_mechanics(j)
@@ -391,6 +401,76 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
             self._ended[:] = False
         return self._obs.copy(), rewards, terminated, truncated, self._infos(np.ones(n, bool))
+
+    def _fused_step(self, active: np.ndarray, failure: dict[int, str]) -> None:
+        """Every active plant through one agent step in one compiled call
+        (:func:`stewart_pin.step_kernels.advance_many_refreshed`, the legs' dynamics
+        refreshed inside as the single simulator's compiled step does); failed plants are
+        recorded in ``failure`` and dropped from ``active``."""
+        from stewart_pin import step_kernels as SK
+        from stewart_pin.simulator import END_STOP_FAILURE_M
+
+        cfg = self._cfg
+        blocks = self._mech_every * self._segments
+        SK.advance_many_refreshed(
+            self._states,
+            self._pids,
+            self._gains,
+            self._refs,
+            self._blocks,
+            active,
+            blocks,
+            self._pid_every,
+            self._mech_every,
+            self._substeps,
+            cfg.substep_s,
+            cfg.pid_period_s,
+            cfg.derivative_filter_s,
+            cfg.current_limit_ma,
+            self._modes,
+            self._ff,
+            self._ck,
+            self._m_extra,
+            self._h_extra,
+            self._lp,
+            self._pk,
+            self._base,
+            self._plat,
+            self._leg0,
+            self._pp,
+            self._diag,
+            cfg.end_stop_refine,
+            cfg.end_stop_margin_m,
+            END_STOP_FAILURE_M,
+            self._status,
+            self._done,
+            self._dl,
+        )
+        # as the single simulator: a plant whose state went non-finite stays at the step's
+        # start (its last finite observation), the others at the blocks they completed
+        moved = active & (self._status != SK.STATUS_NON_FINITE)
+        self._blocks[moved] += self._done[moved] // self._substeps
+        bad = active & (self._status != SK.STATUS_OK)
+        for j in np.flatnonzero(bad).tolist():
+            code = int(self._status[j])
+            if code == SK.STATUS_NON_FINITE:
+                t = (self._blocks[j] * self._substeps + self._done[j]) * cfg.substep_s
+                failure[j] = (
+                    f"simulation failed at t = {t:.6f} s: non-finite state (or singular "
+                    "mass matrix) in an RK4 step"
+                )
+            elif code == SK.STATUS_END_STOP:
+                failure[j] = (
+                    f"simulation failed at t = {self._blocks[j] * self._block_s:.6f} s: "
+                    f"cylinder {int(self._diag[j, 1]) + 1} went "
+                    f"{self._diag[j, 0] * 1e3:.1f} mm through its end stop"
+                )
+            else:
+                failure[j] = (
+                    f"simulation failed at t = {self._blocks[j] * self._block_s:.6f} s: a leg "
+                    "at zero length or at its universal joint's singularity"
+                )
+        active &= ~bad
 
     def _finish_step(
         self,

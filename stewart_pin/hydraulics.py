@@ -557,6 +557,29 @@ def effective_bulk_modulus(p, pk):
 
 
 @njit(cache=True, inline="always")
+def chamber_pressure_rate(p, volume, net_flow, pk):
+    """ṗ = β_e(p) / V · Q_net (Pa/s) of a chamber of ``volume`` (m³) at gauge pressure ``p``.
+
+    :func:`effective_bulk_modulus` over the volume times the flow, with three divisions
+    instead of seven (the same value to a few ulp; the right-hand side evaluates it
+    twelve times)."""
+    pa = _absolute(p)
+    inv_pa = 1.0 / pa
+    inv_beta = 1.0 / pk[P_BETA]
+    n = pk[P_NPOLY]
+    ratio = ATMOSPHERE_PA * inv_pa if n == 1.0 else (ATMOSPHERE_PA * inv_pa) ** (1.0 / n)
+    liquid = math.exp(-(pa - ATMOSPHERE_PA) * inv_beta)
+    free = pk[P_AIR_E]
+    release = 0.0
+    if pa < ATMOSPHERE_PA:
+        free += pk[P_AIR_R] * (1.0 - pa * (1.0 / ATMOSPHERE_PA))
+        release = pk[P_AIR_R] * (1.0 / ATMOSPHERE_PA) * ratio
+    gas = free * ratio
+    compliance = liquid * inv_beta + gas * inv_pa / n + release
+    return (liquid + gas) * net_flow / (compliance * volume)
+
+
+@njit(cache=True, inline="always")
 def relief_flow(p, pk):
     """Flow out of a chamber through its relief valve (m³/s, ≥ 0)."""
     over = p - pk[P_PRELIEF]
@@ -603,10 +626,7 @@ def pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk):
     if 0.0 <= y <= pk[P_STROKE]:
         net_a -= pk[P_AREA_A] * v
         net_b += pk[P_AREA_B] * v
-    return (
-        effective_bulk_modulus(pa, pk) / va * net_a,
-        effective_bulk_modulus(pb, pk) / vb * net_b,
-    )
+    return chamber_pressure_rate(pa, va, net_a, pk), chamber_pressure_rate(pb, vb, net_b, pk)
 
 
 @njit(cache=True, inline="always")
@@ -620,9 +640,25 @@ def end_stop_force_1(y, v, pk):
 
 
 @njit(cache=True, inline="always")
+def fast_tanh(x):
+    """tanh(x) to a few ulp from one ``exp`` (libm's tanh goes through ``expm1``, ~4× the
+    cost of ``exp``, and was a tenth of the right-hand side): a Taylor series below
+    |x| = 1/64 (truncation < 1e-17 relative), ``(1 − e)/(1 + e)``, ``e = exp(−2|x|)``,
+    above (rounding < 1e-14 relative at |x| = 1/64, falling as |x| grows)."""
+    a = abs(x)
+    if a < 0.015625:
+        a2 = a * a
+        t = a * (1.0 + a2 * (-1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * (-17.0 / 315.0))))
+    else:
+        e = math.exp(-2.0 * a)
+        t = (1.0 - e) / (1.0 + e)
+    return t if x >= 0.0 else -t
+
+
+@njit(cache=True, inline="always")
 def friction_force_1(v, pk):
     """Seal friction of one piston opposing its velocity (N, same sign as ``v``)."""
-    return pk[P_CV] * v + pk[P_FC] * math.tanh(v / pk[P_VC])
+    return pk[P_CV] * v + pk[P_FC] * fast_tanh(v / pk[P_VC])
 
 
 @njit(cache=True, inline="always")

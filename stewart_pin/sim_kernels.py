@@ -152,31 +152,33 @@ def platform_dynamics(pose, twist, plat_params):
 
 @njit(cache=True)
 def _cholesky_solve(a, b):
-    """Solve a x = b in place (a symmetric positive definite 6 × 6, overwritten; x in b)."""
+    """Solve a x = b in place (a symmetric positive definite 6 × 6, overwritten by its
+    Cholesky factor with the reciprocals of the diagonal; x in b).  False unless a is
+    positive definite (NaN included)."""
     n = 6
-    for j in range(n):
+    for j in range(n):  # the diagonal holds 1 / L_jj: one division per column
         d = a[j, j]
         for k in range(j):
             d -= a[j, k] * a[j, k]
-        if d <= 0.0:
+        if not d > 0.0:
             return False
-        d = math.sqrt(d)
-        a[j, j] = d
+        inv = 1.0 / math.sqrt(d)
+        a[j, j] = inv
         for i in range(j + 1, n):
             v = a[i, j]
             for k in range(j):
                 v -= a[i, k] * a[j, k]
-            a[i, j] = v / d
+            a[i, j] = v * inv
     for i in range(n):
         v = b[i]
         for k in range(i):
             v -= a[i, k] * b[k]
-        b[i] = v / a[i, i]
+        b[i] = v * a[i, i]
     for i in range(n - 1, -1, -1):
         v = b[i]
         for k in range(i + 1, n):
             v -= a[k, i] * b[k]
-        b[i] = v / a[i, i]
+        b[i] = v * a[i, i]
     return True
 
 

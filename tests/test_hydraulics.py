@@ -50,6 +50,29 @@ def test_signed_square_root_equals_the_quarter_power_law_to_1e_15():
     np.testing.assert_allclose(fast, law, rtol=1e-15, atol=0)
 
 
+def test_fast_tanh_equals_libms_tanh_to_a_few_ulp():
+    # the Coulomb friction's tanh from one exp (a Taylor series below 1/64), both signs
+    x = np.geomspace(1e-12, 40.0, 20001)
+    x = np.concatenate([-x, [0.0], x, [0.015625 * (1 - 1e-15), 0.015625]])
+    fast = np.array([H.fast_tanh(v) for v in x])
+    np.testing.assert_allclose(fast, np.tanh(x), rtol=4e-15, atol=0)
+    assert H.fast_tanh(-0.0) == 0.0 and H.fast_tanh(1e3) == 1.0
+
+
+@pytest.mark.parametrize("polytropic", [1.0, 1.4])
+def test_chamber_pressure_rate_equals_bulk_modulus_over_volume_times_flow(polytropic):
+    # the pressure rate with three divisions against the law as written (β_e / V · Q), from
+    # vacuum through the released-air range to above the relief setting
+    pk = H.ActuatorParams(air_polytropic_index=polytropic).packed(0.3)
+    rng = np.random.default_rng(3)
+    p = np.concatenate([[-H.ATMOSPHERE_PA, -H.ATMOSPHERE_PA + 1.0, -5e4, 0.0], np.linspace(-1e5, 2e7, 4001)])
+    volume = rng.uniform(6e-5, 1e-3, p.size)
+    flow = rng.normal(0.0, 1e-4, p.size)
+    fast = np.array([H.chamber_pressure_rate(*a, pk) for a in zip(p, volume, flow, strict=True)])
+    law = H.bulk_modulus(p, pk) / volume * flow
+    np.testing.assert_allclose(fast, law, rtol=4e-15, atol=0)
+
+
 def test_reversed_pressure_drop_reverses_the_flow_and_zero_spool_gives_none():
     q_a, _ = H.valve_flows(np.array([0.5]), np.array([PS + 1e6]), np.array([0.0]), PS, PK)
     assert q_a[0] < 0  # chamber above supply pressure pushes oil back into the supply
