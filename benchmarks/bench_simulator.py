@@ -15,6 +15,13 @@ subprocess, interleaved with the current code's runs). With a baseline commit it
 reports the largest relative difference of the per-cylinder max errors between REF's
 code and this code at REF's settings: the cheaper right-hand side's equivalence.
 
+The issue-11 target ("2x today's speed") is measured against the code before issue 11
+(commit 129ce1e: RK4 0.5 ms, the quarter power, the legs refreshed by Pinocchio):
+``taskset -c 0 python benchmarks/bench_simulator.py --baseline-commit 129ce1e``.  The
+defaults against the legs refreshed by Pinocchio (``leg_dynamics="pinocchio"``) are
+printed too.  A run shorter than 5 s compares the errors over the whole run (the paper's
+window starts at 5 s).
+
 Run: ``python benchmarks/bench_simulator.py [--baseline-commit main]`` (numba compiles on the
 first call; the warm-up run is excluded).  Pin to one core with ``taskset -c 0`` for a strict one-core figure.
 Every figure is given twice: against wall time, and against the process's CPU time (what
@@ -46,6 +53,9 @@ class Args:
 
 TODAY = {"substep_s": 5e-4, "end_stop_refine": 1}
 """The settings before issue 11: RK4 0.5 ms everywhere."""
+PINOCCHIO_LEGS = {"leg_dynamics": "pinocchio"}
+"""The defaults with the legs' dynamics refreshed by Pinocchio from Python (the path
+before the compiled refresh)."""
 
 _TIMING = """
 import json, sys, time
@@ -61,7 +71,9 @@ for _ in range(int(sys.argv[3])):
     cpu = time.process_time()
     sim.run()
     best = min(best, time.process_time() - cpu)
-    errors = sim.recording().max_abs_error_m().tolist()
+    # the paper's metric window starts at 5 s; a shorter run is compared over all of it
+    start = 5.0 if float(sys.argv[1]) > 5.0 else 0.0
+    errors = sim.recording().max_abs_error_m(start).tolist()
 print(json.dumps({"cpu_s": best, "max_abs_error_m": errors}))
 """
 
@@ -104,6 +116,9 @@ def versus_baseline(args: Args) -> None:
         for _ in range(args.repeat):  # interleaved: a busy machine slows all alike
             runs.setdefault("now", []).append(timed_case2(here, args.duration_s, {}, 1))
             runs.setdefault("today", []).append(timed_case2(here, args.duration_s, TODAY, 1))
+            runs.setdefault("pinocchio", []).append(
+                timed_case2(here, args.duration_s, PINOCCHIO_LEGS, 1)
+            )
             if args.baseline_commit is not None:
                 runs.setdefault("base", []).append(timed_case2(base, args.duration_s, {}, 1))
     best = {k: min(r["cpu_s"] for r in v) for k, v in runs.items()}
@@ -111,6 +126,10 @@ def versus_baseline(args: Args) -> None:
     print(
         f"case 2, {args.duration_s:g} s under PID, per CPU-second: defaults {rtf['now']:.1f}x, "
         f"today's settings (RK4 0.5 ms) {rtf['today']:.1f}x: ratio {rtf['now'] / rtf['today']:.2f}"
+    )
+    print(
+        f"  legs' dynamics refreshed by Pinocchio from Python {rtf['pinocchio']:.1f}x: compiled "
+        f"refresh / Pinocchio {rtf['now'] / rtf['pinocchio']:.2f}"
     )
     if "base" in rtf:
         e_base = np.array(runs["base"][0]["max_abs_error_m"])

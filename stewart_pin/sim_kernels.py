@@ -53,6 +53,12 @@ def rotation_entries(phi, gam, the):
     cf, sf = math.cos(phi), math.sin(phi)
     cg, sg = math.cos(gam), math.sin(gam)
     ct, st = math.cos(the), math.sin(the)
+    return rotation_entries_trig(cf, sf, cg, sg, ct, st)
+
+
+@njit(cache=True, inline="always")
+def rotation_entries_trig(cf, sf, cg, sg, ct, st):
+    """:func:`rotation_entries` from the cosines and sines of φ, γ, θ (reused by the caller)."""
     return (
         ct * cg,
         ct * sg * sf - st * cf,
@@ -194,7 +200,11 @@ def rhs_into(
     matrix is not positive definite.
     """
     x, y, z = state[0], state[1], state[2]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(state[3], state[4], state[5])
+    # the six trigonometric values once, for the rotation and the pose rates
+    cf, sf = math.cos(state[3]), math.sin(state[3])
+    cg, sg = math.cos(state[4]), math.sin(state[4])
+    ct, st = math.cos(state[5]), math.sin(state[5])
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries_trig(cf, sf, cg, sg, ct, st)
     for k in range(6):
         work[k] = 0.0
     p_s = state[42]
@@ -310,8 +320,6 @@ def rhs_into(
         out[6 + k] = work[k]
     # pose rates: inverse of ω = E(φ, γ, θ) · (φ̇, γ̇, θ̇)
     out[0], out[1], out[2] = state[6], state[7], state[8]
-    ct, st = math.cos(state[5]), math.sin(state[5])
-    cg, sg = math.cos(state[4]), math.sin(state[4])
     phid = (ct * wx + st * wy) / cg
     out[3] = phid
     out[4] = -st * wx + ct * wy
