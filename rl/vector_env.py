@@ -2,10 +2,14 @@
 
 A :class:`gymnasium.vector.VectorEnv` (Gymnasium 1.x semantics) whose sub-environments
 are :class:`~rl.env.StewartPIDEnv` plants. Per agent step it maps the N actions to gains
-at once, advances all plants through the whole agent step in one compiled call
-(:func:`stewart_pin.step_kernels.advance_many_refreshed`: the single simulator's compiled
-step, held leg dynamics refreshed inside, in a loop over plants) and computes
-observations, rewards and terminations as arrays.  With ``leg_dynamics="pinocchio"`` (a
+at once, advances all plants through the whole agent step in one compiled call and
+computes observations, rewards and terminations as arrays.  The call is
+:func:`stewart_pin.batch_kernels.advance_many_batched` — the plants' RK4 substeps in
+lockstep, each right-hand-side evaluation vectorised across plants (SIMD), the legs'
+dynamics and the controllers per plant as in the single simulator — where every plant's
+air is isothermal (the default), else
+:func:`stewart_pin.step_kernels.advance_many_refreshed` (the single simulator's compiled
+step in a loop over plants).  With ``leg_dynamics="pinocchio"`` (a
 :class:`~stewart_pin.simulator.SimulatorConfig` clock the batch shares) the legs'
 dynamics are refreshed by Pinocchio from Python, one call per plant and mechanics period,
 between calls of :func:`stewart_pin.sim_kernels.advance_many`, as the single env does then. Observations, rewards, terminations and truncations equal those of N single envs
@@ -172,6 +176,8 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
                     f"plant {j}'s SimulatorConfig differs from plant 0's in its clocks or "
                     f"integrator ({c} vs {c0}); a batch shares them (RK4 only)"
                 )
+        from stewart_pin.batch_kernels import batchable
+
         s = sims[0]
         if s._mech_every > s._blocks_per_step or s._blocks_per_step % s._mech_every:
             raise ValueError(
@@ -192,6 +198,9 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         # the legs' dynamics refreshed inside the compiled call, or (leg_dynamics =
         # "pinocchio", shared by the batch) by Pinocchio from Python between calls
         self._fused = c0.leg_dynamics == "compiled"
+        # the plants' RK4 in lockstep, vectorised across plants (stewart_pin.batch_kernels),
+        # where every plant's air is isothermal; else plant after plant
+        self._simd = self._fused and batchable(self._pk)
         rows = max(len(x._reference) for x in sims)
         self._refs = np.zeros((n, rows, 6))
         self._ref_rows = np.zeros(n, np.int64)
@@ -408,11 +417,13 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         refreshed inside as the single simulator's compiled step does); failed plants are
         recorded in ``failure`` and dropped from ``active``."""
         from stewart_pin import step_kernels as SK
+        from stewart_pin.batch_kernels import advance_many_batched
         from stewart_pin.simulator import END_STOP_FAILURE_M
 
         cfg = self._cfg
         blocks = self._mech_every * self._segments
-        SK.advance_many_refreshed(
+        advance = advance_many_batched if self._simd else SK.advance_many_refreshed
+        advance(
             self._states,
             self._pids,
             self._gains,

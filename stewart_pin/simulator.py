@@ -456,7 +456,9 @@ class Simulator:
         n_blocks = self._blocks_per_step
         first = self._block * self._substeps
         if self.record:
-            n_rec = (first + n_blocks * self._substeps) // self._rec_every - first // self._rec_every
+            n_rec = (
+                first + n_blocks * self._substeps
+            ) // self._rec_every - first // self._rec_every
             out, cur = np.empty((n_rec, K.N_STATE)), np.empty((n_rec, 6))
         else:
             out, cur = self._no_states, self._no_currents

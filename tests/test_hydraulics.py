@@ -65,7 +65,9 @@ def test_chamber_pressure_rate_equals_bulk_modulus_over_volume_times_flow(polytr
     # vacuum through the released-air range to above the relief setting
     pk = H.ActuatorParams(air_polytropic_index=polytropic).packed(0.3)
     rng = np.random.default_rng(3)
-    p = np.concatenate([[-H.ATMOSPHERE_PA, -H.ATMOSPHERE_PA + 1.0, -5e4, 0.0], np.linspace(-1e5, 2e7, 4001)])
+    p = np.concatenate(
+        [[-H.ATMOSPHERE_PA, -H.ATMOSPHERE_PA + 1.0, -5e4, 0.0], np.linspace(-1e5, 2e7, 4001)]
+    )
     volume = rng.uniform(6e-5, 1e-3, p.size)
     flow = rng.normal(0.0, 1e-4, p.size)
     fast = np.array([H.chamber_pressure_rate(*a, pk) for a in zip(p, volume, flow, strict=True)])

@@ -57,9 +57,10 @@ def test_compiled_leg_dynamics_equal_pinocchios_at_moving_tilted_states(geometry
     plat = np.ascontiguousarray(geometry.platform_hinges_m)
     rng = np.random.default_rng(11)
     for _ in range(6):
-        pose = kin.mid_stroke_pose(geometry) + np.r_[
-            rng.uniform(-0.06, 0.06, 3), rng.uniform(-0.12, 0.12, 3)
-        ]
+        pose = (
+            kin.mid_stroke_pose(geometry)
+            + np.r_[rng.uniform(-0.06, 0.06, 3), rng.uniform(-0.12, 0.12, 3)]
+        )
         twist = np.r_[rng.normal(0, 0.3, 3), rng.normal(0, 0.8, 3)]
         dm_pin, dh_pin = legs_by_pinocchio(model, pose, twist)
         dm, dh = leg_dynamics(pose, twist, base, plat, lp)

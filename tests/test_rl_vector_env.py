@@ -134,3 +134,22 @@ def test_bad_input_is_named():
     )
     with pytest.raises(ValueError, match="clocks"):
         mixed.reset(seed=0)
+
+
+def test_pinocchio_leg_refresh_path_equals_single_envs():
+    """leg_dynamics="pinocchio" (shared by the batch): the legs refreshed by Pinocchio
+    between compiled calls, as the single env then does; equal to 1e-12 as well."""
+    config = SimulatorConfig(leg_dynamics="pinocchio")
+    kw = {"case": 2, "agent_start_s": 5.0, "simulator_kwargs": {"config": config}}
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1, 1, (8, 2, 18)).astype(np.float32)
+    singles = [gym.make(ENV_ID, **kw) for _ in range(2)]
+    obs_s = [np.stack([e.reset(seed=s)[0] for e, s in zip(singles, (7, 8), strict=True)])]
+    for a in actions:
+        obs_s.append(np.stack([e.step(a[j])[0] for j, e in enumerate(singles)]))
+    venv = StewartPIDVectorEnv(2, **kw)
+    obs = [venv.reset(seed=[7, 8])[0]]
+    assert not venv._fused
+    for a in actions:
+        obs.append(venv.step(a)[0])
+    np.testing.assert_allclose(np.stack(obs), np.stack(obs_s), rtol=1e-12, atol=1e-12)
