@@ -17,10 +17,14 @@ are integrated by a fixed-step classical Runge–Kutta scheme compiled with numb
 modes are the 80 Hz valve and the 19–73 Hz hydraulic–mechanical modes,
 ``scripts/hydraulic_modes.py``), with the PIDs sampled inside the compiled loop (one
 compiled call per agent step).  The rigid platform's own dynamics are evaluated at every stage; the
-legs' share of the closed-chain dynamics (Pinocchio's ``StewartModel.reduced_dynamics``
-minus the platform alone: leg inertia, leg gravity, Coriolis, Hooke friction) is
-refreshed every ``mechanics_period_s`` and held in between — the one approximation,
-whose effect the convergence study (``scripts/convergence_study.py``) measures.
+legs' share of the closed-chain dynamics (leg inertia, leg gravity, Coriolis, Hooke
+friction) is refreshed every ``mechanics_period_s`` and held in between — the one
+approximation, whose effect the convergence study (``scripts/convergence_study.py``)
+measures.  The refresh is compiled too (:mod:`stewart_pin.leg_kernels`, inside the same
+call: :func:`stewart_pin.step_kernels.advance_refreshed`); ``leg_dynamics="pinocchio"``
+takes it from Pinocchio's ``StewartModel.reduced_dynamics`` minus the platform alone
+instead, from Python between compiled calls (the reference the compiled legs are held
+against, ``tests/test_leg_kernels.py``).
 
 Scipy path (``integrator="scipy"``): the same compiled right-hand side and the same held
 mechanics, integrated block by block (a block is the shorter of the PID and mechanics
