@@ -2,8 +2,8 @@
 
 :func:`stewart_pin.step_kernels.advance_many_refreshed` steps a batch plant after plant
 through the scalar kernel.  Here the batch's states are held plant-minor (``(43, N)``:
-state slot, then plant) and every right-hand-side evaluation runs over all plants at once
-in loops the compiler vectorises (AVX: 4 or 8 plants per instruction): the same
+state slot, then plant) and every right-hand-side evaluation runs over ``NL`` = 16 plants
+at once in loops the compiler vectorises (AVX2 here: 4 plants per instruction): the same
 arithmetic as :func:`stewart_pin.sim_kernels.rhs_into`, written without calls (the
 exponential as :func:`vexp`, a polynomial with exact range reduction; numba's
 ``error_model="numpy"``, so that a division carries no zero check) and with selects in
@@ -33,7 +33,7 @@ from numba import njit
 from stewart_pin import hydraulics as H
 from stewart_pin.leg_kernels import leg_dynamics_into
 from stewart_pin.sim_kernels import GRAVITY, N_STATE, advance, legs_into
-from stewart_pin.step_kernels import (
+from stewart_pin.step_kernels import (  # the statuses of advance_many_refreshed
     STATUS_END_STOP,
     STATUS_NON_FINITE,
     STATUS_OK,
@@ -177,7 +177,7 @@ def _chamber_rate(p, volume, net, beta, air_e, air_r):
     free = air_e + (air_r * (1.0 - pa * _INV_ATM) if low else 0.0)
     release = air_r * _INV_ATM * ratio if low else 0.0
     gas = free * ratio
-    compliance = liquid * inv_beta + gas * inv_pa / 1.0 + release
+    compliance = liquid * inv_beta + gas * inv_pa + release  # (the scalar law's / n, n = 1)
     return (liquid + gas) * net / (compliance * volume)
 
 
