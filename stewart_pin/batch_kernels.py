@@ -695,7 +695,7 @@ def advance_many_batched(
                 if not live[j]:
                     continue
                 done[j] += 1
-                for a in range(N_STATE):
+                for a in range(6):  # the pose is all legs_into reads
                     states[j, a] = x[a, j]
                 legs_into(states[j], base[j], plat[j], leg0[j], dls)
                 for i in range(6):
