@@ -14,7 +14,7 @@ by :func:`stewart_pin.leg_kernels.leg_dynamics_into`, as in the scalar path.
 Measured (``tests/test_batch_kernels.py`` for the equality; ``benchmarks/bench_rl.py``
 for the speed): 2.2–2.4× less CPU time per plant and right-hand side than the scalar
 kernel with 16 plants; the vector env ×1.8–2.7 per core over the single env (median ×2.2,
-four runs on a loaded machine).
+five runs on a loaded machine).
 
 The results equal the scalar path's to round-off (``vexp`` differs from libm's ``exp``
 by an ulp or two): ``tests/test_batch_kernels.py`` holds the right-hand side to the
