@@ -53,6 +53,12 @@ def rotation_entries(phi, gam, the):
     cf, sf = math.cos(phi), math.sin(phi)
     cg, sg = math.cos(gam), math.sin(gam)
     ct, st = math.cos(the), math.sin(the)
+    return rotation_entries_trig(cf, sf, cg, sg, ct, st)
+
+
+@njit(cache=True, inline="always")
+def rotation_entries_trig(cf, sf, cg, sg, ct, st):
+    """:func:`rotation_entries` from the cosines and sines of φ, γ, θ (reused by the caller)."""
     return (
         ct * cg,
         ct * sg * sf - st * cf,
@@ -152,31 +158,33 @@ def platform_dynamics(pose, twist, plat_params):
 
 @njit(cache=True)
 def _cholesky_solve(a, b):
-    """Solve a x = b in place (a symmetric positive definite 6 × 6, overwritten; x in b)."""
+    """Solve a x = b in place (a symmetric positive definite 6 × 6, overwritten by its
+    Cholesky factor with the reciprocals of the diagonal; x in b).  False unless a is
+    positive definite (NaN included)."""
     n = 6
-    for j in range(n):
+    for j in range(n):  # the diagonal holds 1 / L_jj: one division per column
         d = a[j, j]
         for k in range(j):
             d -= a[j, k] * a[j, k]
-        if d <= 0.0:
+        if not d > 0.0:
             return False
-        d = math.sqrt(d)
-        a[j, j] = d
+        inv = 1.0 / math.sqrt(d)
+        a[j, j] = inv
         for i in range(j + 1, n):
             v = a[i, j]
             for k in range(j):
                 v -= a[i, k] * a[j, k]
-            a[i, j] = v / d
+            a[i, j] = v * inv
     for i in range(n):
         v = b[i]
         for k in range(i):
             v -= a[i, k] * b[k]
-        b[i] = v / a[i, i]
+        b[i] = v * a[i, i]
     for i in range(n - 1, -1, -1):
         v = b[i]
         for k in range(i + 1, n):
             v -= a[k, i] * b[k]
-        b[i] = v / a[i, i]
+        b[i] = v * a[i, i]
     return True
 
 
@@ -192,7 +200,11 @@ def rhs_into(
     matrix is not positive definite.
     """
     x, y, z = state[0], state[1], state[2]
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(state[3], state[4], state[5])
+    # the six trigonometric values once, for the rotation and the pose rates
+    cf, sf = math.cos(state[3]), math.sin(state[3])
+    cg, sg = math.cos(state[4]), math.sin(state[4])
+    ct, st = math.cos(state[5]), math.sin(state[5])
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries_trig(cf, sf, cg, sg, ct, st)
     for k in range(6):
         work[k] = 0.0
     p_s = state[42]
@@ -308,8 +320,6 @@ def rhs_into(
         out[6 + k] = work[k]
     # pose rates: inverse of ω = E(φ, γ, θ) · (φ̇, γ̇, θ̇)
     out[0], out[1], out[2] = state[6], state[7], state[8]
-    ct, st = math.cos(state[5]), math.sin(state[5])
-    cg, sg = math.cos(state[4]), math.sin(state[4])
     phid = (ct * wx + st * wy) / cg
     out[3] = phid
     out[4] = -st * wx + ct * wy
