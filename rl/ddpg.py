@@ -295,6 +295,72 @@ def clip_gradients(params: Sequence[torch.Tensor], threshold: float, method: str
     torch._foreach_mul_(grads, list(coefs.unbind()))
 
 
+def _direct_fused_adam_args(optimizer: torch.optim.Optimizer) -> list[tuple] | None:
+    """The tensor lists and hyper-parameters of ``optimizer.step()`` when it is a fused CPU/CUDA
+    Adam in its plain form with every state initialised and every gradient present, one
+    entry per distinct weight decay (groups of equal decay merged); None otherwise."""
+    if not isinstance(optimizer, torch.optim.Adam):
+        return None
+    by_decay: dict[tuple, list[list[torch.Tensor]]] = {}
+    for g in optimizer.param_groups:
+        if not g.get("fused") or g["amsgrad"] or g["maximize"] or g["capturable"]:
+            return None
+        if g["differentiable"] or g.get("decoupled_weight_decay", False):
+            return None
+        if isinstance(g["lr"], torch.Tensor) or isinstance(g["betas"][0], torch.Tensor):
+            return None
+        key = (g["lr"], g["betas"][0], g["betas"][1], g["weight_decay"], g["eps"])
+        lists = by_decay.setdefault(key, [[], [], [], [], []])
+        for p in g["params"]:
+            state = optimizer.state.get(p)
+            if p.grad is None or not state or p.grad.is_sparse:
+                return None
+            for lst, t in zip(
+                lists, (p, p.grad, state["exp_avg"], state["exp_avg_sq"], state["step"]), strict=True
+            ):
+                lst.append(t)
+    devices = {t.device for lists in by_decay.values() for t in lists[0]}
+    if len(devices) != 1:
+        return None
+    return [(key, lists) for key, lists in by_decay.items()]
+
+
+def optimizer_step(optimizer: torch.optim.Optimizer) -> None:
+    """``optimizer.step()``, for a fused Adam as direct calls of its kernel.
+
+    ``torch.optim.Adam(fused=True).step()`` spends most of its time on a small network in
+    Python (hooks, state look-ups, grouping tensors by device; ~0.5 ms a step on this
+    project's CPU against ~0.1 ms in the kernel). This makes the same kernel calls on the
+    same tensors with the same arguments (``torch._foreach_add_`` on the step counters,
+    then ``torch._fused_adam_`` per weight decay), so the result is bit-identical
+    (tests/test_rl_ddpg.py checks it); any other optimiser, the first step (which
+    creates the state) and unusual settings go through ``optimizer.step()``.
+    """
+    calls = _direct_fused_adam_args(optimizer)
+    if calls is None:
+        optimizer.step()
+        return
+    torch._foreach_add_([s for _, lists in calls for s in lists[4]], 1)
+    for (lr, beta1, beta2, weight_decay, eps), (params, grads, avgs, sqs, steps) in calls:
+        torch._fused_adam_(
+            params,
+            grads,
+            avgs,
+            sqs,
+            [],
+            steps,
+            amsgrad=False,
+            lr=lr,
+            beta1=beta1,
+            beta2=beta2,
+            weight_decay=weight_decay,
+            eps=eps,
+            maximize=False,
+            grad_scale=None,
+            found_inf=None,
+        )
+
+
 @torch.no_grad()
 def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
     """target <- (1 - tau) target + tau source on parameters and float buffers (BN stats)."""
@@ -310,6 +376,46 @@ def soft_update(target: nn.Module, source: nn.Module, tau: float) -> None:
         else:
             t.copy_(s)
     torch._foreach_lerp_(t_float, s_float, tau)
+
+
+class _SoftTargets:
+    """:func:`soft_update` of several (target, source) pairs as one multi-tensor lerp.
+
+    The tensor lists are gathered once: parameters and buffers are updated in place by
+    the optimisers, BN and ``load_state_dict``, so they stay the same tensors. Float
+    tensors get ``lerp_(source, tau)`` (the same arithmetic as :func:`soft_update`), the
+    others (BN's batch counters) a copy.
+    """
+
+    def __init__(self, pairs: Sequence[tuple[nn.Module, nn.Module]]) -> None:
+        self.t_float: list[torch.Tensor] = []
+        self.s_float: list[torch.Tensor] = []
+        self.t_other: list[torch.Tensor] = []
+        self.s_other: list[torch.Tensor] = []
+        for target, source in pairs:
+            for t, s in zip(
+                [*target.parameters(), *target.buffers()],
+                [*source.parameters(), *source.buffers()],
+                strict=True,
+            ):
+                if t.dtype.is_floating_point:
+                    self.t_float.append(t.data)
+                    self.s_float.append(s.data)
+                else:
+                    self.t_other.append(t.data)
+                    self.s_other.append(s.data)
+
+    @torch.no_grad()
+    def __call__(self, tau: float) -> None:
+        torch._foreach_lerp_(self.t_float, self.s_float, tau)
+        if self.t_other:
+            torch._foreach_copy_(self.t_other, self.s_other)
+
+
+def _set_training(modules: Sequence[nn.Module], mode: bool) -> None:
+    """``net.train(mode)`` over the net's modules gathered once (no recursion per call)."""
+    for m in modules:
+        m.training = mode
 
 
 class DDPG:
@@ -352,6 +458,11 @@ class DDPG:
         self.critic_target = copy.deepcopy(self.critic).eval()
         self._actor_params = list(self.actor.parameters())
         self._critic_params = list(self.critic.parameters())
+        self._actor_modules = list(self.actor.modules())
+        self._critic_modules = list(self.critic.modules())
+        self._soft_targets = _SoftTargets(
+            [(self.actor_target, self.actor), (self.critic_target, self.critic)]
+        )
         self.actor_optimizer = _optimizer(
             _param_groups(self.actor, config.l2), config.actor_lr, config
         )
@@ -382,7 +493,7 @@ class DDPG:
 
         ``observation`` of shape (obs_dim,) gives (act_dim,); (N, obs_dim) gives (N, act_dim).
         """
-        self.actor.eval()
+        _set_training(self._actor_modules, False)
         obs = torch.as_tensor(np.asarray(observation, dtype=np.float32), device=self.device)
         if obs.ndim == 1:
             return self.actor(obs.unsqueeze(0))[0].cpu().numpy().astype(np.float64)
@@ -419,8 +530,10 @@ class DDPG:
         """One critic and one actor gradient step on a sampled minibatch, then soft targets.
 
         Per update: one fused gradient clip per network, one multi-tensor optimiser step
-        each, and an actor backward pass that stops at the actor's parameters (the
-        critic's weight gradients of the actor loss are never computed).
+        each (a fused Adam as direct kernel calls, :func:`optimizer_step`), an actor
+        backward pass that stops at the actor's parameters (the critic's weight gradients
+        of the actor loss are never computed), mode switches without recursion, and both
+        target networks tracked by one multi-tensor lerp; one host sync, for the losses.
         """
         c = self.config
         batch = self.buffer.sample(c.batch_size, self.sample_rng, self.device)
@@ -430,25 +543,24 @@ class DDPG:
             )
             target_q = batch.rewards + c.gamma * (1.0 - batch.terminated) * next_q
 
-        self.critic.train()
+        _set_training(self._critic_modules, True)
         critic_loss = nn.functional.mse_loss(
             self.critic(batch.observations, batch.actions), target_q
         )
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
         clip_gradients(self._critic_params, c.critic_grad_clip, c.clip_method)
-        self.critic_optimizer.step()
+        optimizer_step(self.critic_optimizer)
 
-        self.actor.train()
-        self.critic.eval()
+        _set_training(self._actor_modules, True)
+        _set_training(self._critic_modules, False)
         actor_loss = -self.critic(batch.observations, self.actor(batch.observations)).mean()
         self.actor_optimizer.zero_grad(set_to_none=True)
         actor_loss.backward(inputs=self._actor_params)
         clip_gradients(self._actor_params, c.actor_grad_clip, c.clip_method)
-        self.actor_optimizer.step()
+        optimizer_step(self.actor_optimizer)
 
-        soft_update(self.actor_target, self.actor, c.tau)
-        soft_update(self.critic_target, self.critic, c.tau)
+        self._soft_targets(c.tau)
         self.updates += 1
         critic_value, actor_value = torch.stack([critic_loss, actor_loss]).tolist()
         return {"loss/critic": critic_value, "loss/actor": actor_value, "q/mean": -actor_value}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -255,6 +256,51 @@ def test_fused_update_is_bit_identical_to_the_per_parameter_update(optimizer):
         ):
             for k, v in opt_fast.state[p_fast].items():
                 assert torch.equal(v, opt_slow.state[p_slow][k])
+
+
+def _same_learners(a: DDPG, b: DDPG) -> None:
+    for name in ("actor", "critic", "actor_target", "critic_target"):
+        sa, sb = getattr(a, name).state_dict(), getattr(b, name).state_dict()
+        for key in sa:
+            assert torch.equal(sa[key], sb[key]), f"{name}.{key} differs"
+    for name in ("actor_optimizer", "critic_optimizer"):
+        oa, ob = getattr(a, name), getattr(b, name)
+        for ga, gb in zip(oa.param_groups, ob.param_groups, strict=True):
+            for pa, pb in zip(ga["params"], gb["params"], strict=True):
+                for k, v in oa.state[pa].items():
+                    assert torch.equal(v, ob.state[pb][k]), f"{name} {k} differs"
+
+
+def test_direct_fused_adam_is_bit_identical_to_torchs_step(monkeypatch):
+    import rl.ddpg as ddpg
+
+    # the shipped structure (BN, per-parameter clipping, L2: two weight decays per net)
+    config = DDPGConfig.paper(
+        hidden_sizes=(64, 64),
+        batch_size=64,
+        optimizer="adam",
+        actor_lr=1e-3,
+        critic_lr=1e-3,
+        actor_grad_clip=0.05,
+        critic_grad_clip=0.05,
+        fused_optimizer=True,
+        device="cpu",
+    )
+    direct, reference = _filled_agent(config), _filled_agent(config)
+    for k in range(20):
+        losses = direct.update()
+        if k:  # after the first step (which creates the state) the direct calls are taken
+            assert ddpg._direct_fused_adam_args(direct.critic_optimizer) is not None
+        with monkeypatch.context() as m:
+            m.setattr(ddpg, "optimizer_step", lambda opt: opt.step())
+            assert reference.update() == losses
+    _same_learners(direct, reference)
+    # a resumed learner (optimiser state replaced by load_state_dict) goes on identically
+    resumed = _filled_agent(config)
+    resumed.load_state_dict(copy.deepcopy(direct.state_dict()))  # as a file gives it
+    for _ in range(3):
+        assert resumed.update() == direct.update()
+    _same_learners(direct, resumed)
 
 
 def test_fused_adam_differs_by_rounding_only_and_learns_as_well():
