@@ -95,7 +95,9 @@ def _cpu_s(pid: int) -> float:
     return sum(int(x) for x in fields[11:15]) / tick
 
 
-def run_seed(case: int, seed: int, budget_s: float, out: Path, extra: list[str]) -> SeedResult:
+def run_seed(
+    case: int, seed: int, budget_s: float, out: Path, extra: list[str], stop_at_bar: bool = False
+) -> SeedResult:
     run_dir = out / f"case{case}-seed{seed}"
     if run_dir.exists():
         raise SystemExit(f"{run_dir} exists: give a fresh --out (runs would resume)")
@@ -152,6 +154,10 @@ def run_seed(case: int, seed: int, budget_s: float, out: Path, extra: list[str])
             seen = len(rows)
         if done:
             break
+        if stop_at_bar and result.first_kept_bar() is not None:
+            child.terminate()  # a SIGTERM: the run stops, its checkpoint stays resumable
+            child.wait()
+            break
         time.sleep(0.25)
     result.exit_code = child.returncode
     log.close()
@@ -176,18 +182,26 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--budget-s", type=float, default=150.0, help="--max-wall-s of each run")
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--jobs", type=int, default=1, help="seeds run at once")
+    p.add_argument(
+        "--stop-at-bar",
+        action="store_true",
+        help="end a seed once the validation-kept policy meets the bar (frees the CPU)",
+    )
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"case {args.case}, seeds {args.seeds}, budget {args.budget_s} s, recipe: {' '.join(extra)}")
     results: list[SeedResult] = []
     if args.jobs <= 1:
-        results = [run_seed(args.case, s, args.budget_s, args.out, extra) for s in args.seeds]
+        results = [
+            run_seed(args.case, s, args.budget_s, args.out, extra, args.stop_at_bar)
+            for s in args.seeds
+        ]
     else:
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(args.jobs) as pool:
             futures = [
-                pool.submit(run_seed, args.case, s, args.budget_s, args.out, extra)
+                pool.submit(run_seed, args.case, s, args.budget_s, args.out, extra, args.stop_at_bar)
                 for s in args.seeds
             ]
             results = [f.result() for f in futures]

@@ -412,6 +412,13 @@ class _SoftTargets:
             torch._foreach_copy_(self.t_other, self.s_other)
 
 
+def _zero_grad(params: Sequence[torch.Tensor]) -> None:
+    """``optimizer.zero_grad(set_to_none=True)`` for these parameters, without the call's
+    wrapper (torch routes it through a dynamo-disabling shim that costs ~0.1 ms a call)."""
+    for p in params:
+        p.grad = None
+
+
 def _set_training(modules: Sequence[nn.Module], mode: bool) -> None:
     """``net.train(mode)`` over the net's modules gathered once (no recursion per call)."""
     for m in modules:
@@ -547,7 +554,7 @@ class DDPG:
         critic_loss = nn.functional.mse_loss(
             self.critic(batch.observations, batch.actions), target_q
         )
-        self.critic_optimizer.zero_grad(set_to_none=True)
+        _zero_grad(self._critic_params)
         critic_loss.backward()
         clip_gradients(self._critic_params, c.critic_grad_clip, c.clip_method)
         optimizer_step(self.critic_optimizer)
@@ -555,7 +562,7 @@ class DDPG:
         _set_training(self._actor_modules, True)
         _set_training(self._critic_modules, False)
         actor_loss = -self.critic(batch.observations, self.actor(batch.observations)).mean()
-        self.actor_optimizer.zero_grad(set_to_none=True)
+        _zero_grad(self._actor_params)
         actor_loss.backward(inputs=self._actor_params)
         clip_gradients(self._actor_params, c.actor_grad_clip, c.clip_method)
         optimizer_step(self.actor_optimizer)

@@ -433,3 +433,37 @@ def test_cuda_update_matches_cpu():
     )
     learn(env, agent, total_episodes=150, seed=0)
     assert policy_error(agent, env) < 0.15
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device")
+def test_cuda_direct_fused_adam_and_checkpoints(tmp_path, monkeypatch):
+    import rl.ddpg as ddpg
+
+    config = dataclasses.replace(SMALL, optimizer="adam", fused_optimizer=True, device="cuda")
+    direct, reference = _filled_agent(config), _filled_agent(config)
+    for k in range(10):
+        losses = direct.update()
+        if k:
+            assert ddpg._direct_fused_adam_args(direct.actor_optimizer) is not None
+        with monkeypatch.context() as m:
+            m.setattr(ddpg, "optimizer_step", lambda opt: opt.step())
+            assert reference.update() == losses
+    _same_learners(direct, reference)
+    # a GPU checkpoint resumes on the GPU exactly and acts the same on the CPU
+    env = LinearTarget()
+    straight = DDPG(env.observation_space, env.action_space, config)
+    straight_returns = [r.episode_return for r in learn(env, straight, 12, seed=3)]
+    first = DDPG(env.observation_space, env.action_space, config)
+    returns = [r.episode_return for r in learn(env, first, 7, seed=3)]
+    save_agent(tmp_path / "ckpt.pt", first, env_id="LinearTarget")
+    resumed, _ = load_agent(
+        tmp_path / "ckpt.pt", "LinearTarget", env.observation_space, env.action_space
+    )
+    assert next(resumed.actor.parameters()).is_cuda
+    returns += [r.episode_return for r in learn(env, resumed, 12, seed=3)]
+    assert returns == straight_returns
+    on_cpu, _ = load_agent(
+        tmp_path / "ckpt.pt", "LinearTarget", env.observation_space, env.action_space, "cpu"
+    )
+    s = np.array([0.3, -0.7], np.float32)
+    np.testing.assert_allclose(on_cpu.policy(s), first.policy(s), rtol=1e-5, atol=1e-6)
