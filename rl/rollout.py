@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
+import functools
+import hashlib
+import json
+import os
+import pickle
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -116,3 +123,76 @@ def fixed_gains_rollout(env: StewartPIDEnv, kp: ArrayLike, ki: ArrayLike, kd: Ar
     """The env under constant gains (each a scalar or six values) inside its gain box."""
     action = action_from_gains(kp, ki, kd, env.gain_box).astype(np.float32)
     return rollout(env, lambda _obs: action)
+
+
+BASELINE_CACHE_ENV = "STEWART_PIN_CACHE"
+"""Environment variable naming the directory of remembered PID baselines ("off": none;
+unset: ``$XDG_CACHE_HOME/stewart-pin`` or ``~/.cache/stewart-pin``)."""
+
+
+def baseline_cache_dir() -> Path | None:
+    """Where :func:`pid_baseline_max_abs_error_m` remembers baselines (None: nowhere)."""
+    value = os.environ.get(BASELINE_CACHE_ENV)
+    if value is not None:
+        return None if value.strip().lower() in ("", "off", "0", "none") else Path(value)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "stewart-pin"
+
+
+@functools.lru_cache(maxsize=1)
+def _code_fingerprint() -> str:
+    """Digest of everything a PID rollout's result depends on besides the env's settings:
+    the sources of the plant, simulator and env (every file of ``stewart_pin`` and
+    ``rl/env.py``, ``rl/rollout.py``) and the versions of Python and the numeric libraries."""
+    import numba
+    import pinocchio
+
+    h = hashlib.sha256()
+    h.update(f"{sys.version}|{np.__version__}|{numba.__version__}|{pinocchio.__version__}".encode())
+    import stewart_pin
+
+    root = Path(stewart_pin.__file__).parent
+    files = sorted(p for p in root.rglob("*") if p.is_file() and "__pycache__" not in p.parts)
+    here = Path(__file__).parent
+    for p in [*files, here / "env.py", here / "rollout.py"]:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def pid_baseline_max_abs_error_m(env: StewartPIDEnv, from_s: float) -> np.ndarray:
+    """Per cylinder, max |e| at t >= ``from_s`` of the env under its warm-up gains (the
+    paper's PID (8000, 0.1, 0.1) by default): the baseline every reduction is measured
+    against, as ``fixed_gains_rollout(env, *env.warmup_gains).max_abs_error_m(from_s)``.
+
+    The value depends only on the env's settings and the code, so it is remembered in
+    :func:`baseline_cache_dir` under a digest of the env (pickled, before its first
+    reset: trajectory, plant, controller, gain box, recording) and of the code
+    (:func:`_code_fingerprint`): a training's start-up then skips its four PID rollouts
+    (test trajectory and validation set, ~8 CPU-s) when the same case was run before on
+    the same code. A changed source file, library version or env setting is another
+    digest; an unreadable or damaged cache file is recomputed and rewritten (atomically).
+    """
+    cache = baseline_cache_dir()
+    path = None
+    if cache is not None and env.simulator is None:  # a fresh env: its pickle is its settings
+        h = hashlib.sha256(_code_fingerprint().encode())
+        h.update(pickle.dumps(env, protocol=5))
+        h.update(repr(float(from_s)).encode())
+        path = cache / f"pid-baseline-{h.hexdigest()[:32]}.json"
+        try:
+            value = np.asarray(json.loads(path.read_text())["max_abs_error_m"], dtype=float)
+            if value.shape == (6,) and np.all(np.isfinite(value)) and np.all(value > 0):
+                return value
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+    value = fixed_gains_rollout(env, *env.warmup_gains).max_abs_error_m(from_s)
+    if path is not None:
+        from stewart_pin.outputs import atomic_write_json
+
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            atomic_write_json(path, {"max_abs_error_m": value.tolist(), "from_s": from_s})
+        except OSError:  # a read-only home: the value is still right, only not remembered
+            pass
+    return value

@@ -331,7 +331,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         save_policy,
     )
     from rl.ddpg import DDPG, run_episode, run_episodes_vec
-    from rl.rollout import fixed_gains_rollout, rollout
+    from rl.rollout import pid_baseline_max_abs_error_m, rollout
     from rl.selection import validation_score
     from stewart_pin.outputs import atomic_write_json, run_output
 
@@ -345,7 +345,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         print(f"stewart-pin train: {exc}", file=sys.stderr)
         return 2
     motion_start = eval_env.trajectory.motion_start_s
-    baseline = fixed_gains_rollout(eval_env, *eval_env.warmup_gains).max_abs_error_m(motion_start)
+    baseline = pid_baseline_max_abs_error_m(eval_env, motion_start)  # remembered across runs
     validation = _validation_envs(args) if args.select_on == "validation" else []
     if args.reward_weights == "pid":
         weights = tuple((np.sqrt(args.reward.e_threshold_m2) / baseline).tolist())
@@ -617,12 +617,12 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
 def _validation_envs(args: Args) -> list[tuple[Any, np.ndarray]]:
     """(env, PID max |e| on it) per validation trajectory of the case (agent-step samples)."""
     from rl.env import StewartPIDEnv
-    from rl.rollout import fixed_gains_rollout
+    from rl.rollout import pid_baseline_max_abs_error_m
 
     out = []
     for traj in args.validation.trajectories(args.case, args.duration_s):
         env = StewartPIDEnv(**{**env_kwargs(args), "trajectory": traj})
-        pid = fixed_gains_rollout(env, *env.warmup_gains).max_abs_error_m(traj.motion_start_s)
+        pid = pid_baseline_max_abs_error_m(env, traj.motion_start_s)
         out.append((env, pid))
     return out
 

@@ -31,21 +31,22 @@ import time
 
 import numpy as np
 
-from rl.env import action_from_gains
+from rl.env import StewartPIDEnv, action_from_gains
 from rl.rollout import fixed_gains_rollout
 from rl.train import Args, make_env
 
 
-def _window_peak(env, t0: float, t1: float) -> np.ndarray:
+def _window_peak(env: StewartPIDEnv, t0: float, t1: float) -> np.ndarray:
+    assert env.simulator is not None
     rec = env.simulator.recording()
     mask = (rec.t_s >= t0 - 1e-12) & (rec.t_s <= t1 + 1e-12)
     return np.abs(rec.error_m[mask]).max(axis=0)
 
 
-def _run(env, actions: list[np.ndarray], until_s: float) -> None:
+def _run(env: StewartPIDEnv, actions: list[np.ndarray], until_s: float) -> None:
     """Step ``actions`` in turn, the last one repeated until ``until_s``."""
     k = 0
-    while env.simulator.t_s < until_s - 1e-9:
+    while env.simulator is not None and env.simulator.t_s < until_s - 1e-9:
         _, _, terminated, truncated, _ = env.step(actions[min(k, len(actions) - 1)])
         k += 1
         if terminated or truncated:
@@ -82,7 +83,9 @@ def main() -> None:
     # 1. constant gains from the agent's start
     grid = list(
         itertools.product(
-            np.linspace(*box.kp, 5), [0.0, 0.1, 0.5 * box.ki[1], box.ki[1]], np.linspace(*box.kd, 5)
+            np.linspace(box.kp[0], box.kp[1], 5),
+            [0.0, 0.1, 0.5 * box.ki[1], box.ki[1]],
+            np.linspace(box.kd[0], box.kd[1], 5),
         )
     )
     best_const = np.full(6, np.inf)
@@ -104,8 +107,11 @@ def main() -> None:
         env.reset(seed=0)
         _run(env, [act(*before)], start)
         at_start = copy.deepcopy(env)
+        assert at_start.simulator is not None
+        # copies share the (read-only) Pinocchio model, as the env's own resets do
+        model = at_start.simulator.model
         for schedule in itertools.product(corners, repeat=3):
-            e = copy.deepcopy(at_start)
+            e = copy.deepcopy(at_start, {id(model): model})
             _run(e, list(schedule), end)
             best_sched = np.minimum(best_sched, _window_peak(e, start, end))
     print(

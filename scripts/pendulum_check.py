@@ -107,8 +107,8 @@ def main() -> None:
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)
     table: dict[str, list[float]] = {}
-    for name in args.learners:
-        for seed in args.seeds:
+    for seed in args.seeds:  # every learner on a seed before the next seed
+        for name in args.learners:
             start = time.process_time()
             score = LEARNERS[name](args.steps, seed)
             table.setdefault(name, []).append(score)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import sys
+import tempfile
 
 import pytest
 from hypothesis import HealthCheck, settings
@@ -27,6 +28,10 @@ settings.register_profile(
     print_blob=True,
 )
 settings.load_profile(os.environ.get("STEWART_PIN_HYPOTHESIS_PROFILE", "ci"))
+
+# remembered PID baselines (rl.rollout.pid_baseline_max_abs_error_m) go to a directory of
+# this test session, not the user's cache: every session computes them afresh
+os.environ.setdefault("STEWART_PIN_CACHE", tempfile.mkdtemp(prefix="stewart-pin-test-cache-"))
 
 
 @pytest.fixture(autouse=True)

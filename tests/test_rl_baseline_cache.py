@@ -1,0 +1,48 @@
+"""The remembered PID baseline: the same numbers as the rollout, keyed by settings and code."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rl.rollout as rollout_module
+from rl.env import StewartPIDEnv
+from rl.rollout import fixed_gains_rollout, pid_baseline_max_abs_error_m
+
+
+def _env(**kw):
+    return StewartPIDEnv(case=2, duration_s=6.0, agent_start_s=4.0, record=True, **kw)
+
+
+def test_cached_baseline_is_the_rollouts_and_keyed_by_the_settings(tmp_path, monkeypatch):
+    monkeypatch.setenv("STEWART_PIN_CACHE", str(tmp_path))
+    env = _env()
+    expected = fixed_gains_rollout(_env(), *env.warmup_gains).max_abs_error_m(5.0)
+    first = pid_baseline_max_abs_error_m(env, 5.0)
+    np.testing.assert_array_equal(first, expected)  # computed: the rollout's own numbers
+    files = list(tmp_path.glob("pid-baseline-*.json"))
+    assert len(files) == 1
+
+    def no_rollout(*args, **kwargs):
+        raise AssertionError("the remembered baseline should have been used")
+
+    with monkeypatch.context() as m:
+        m.setattr(rollout_module, "fixed_gains_rollout", no_rollout)
+        np.testing.assert_array_equal(pid_baseline_max_abs_error_m(_env(), 5.0), expected)
+        with pytest.raises(AssertionError, match="remembered"):  # other gains: another key
+            pid_baseline_max_abs_error_m(_env(warmup_gains=(9000.0, 0.1, 0.1)), 5.0)
+        with pytest.raises(AssertionError, match="remembered"):  # another window
+            pid_baseline_max_abs_error_m(_env(), 5.5)
+    # a damaged file is recomputed and rewritten
+    files[0].write_text("{not json")
+    np.testing.assert_array_equal(pid_baseline_max_abs_error_m(_env(), 5.0), expected)
+    assert "max_abs_error_m" in files[0].read_text()
+
+
+def test_cache_off_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setenv("STEWART_PIN_CACHE", "off")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert rollout_module.baseline_cache_dir() is None
+    env = _env()
+    value = pid_baseline_max_abs_error_m(env, 5.0)
+    assert value.shape == (6,) and not any(tmp_path.rglob("*.json"))
