@@ -15,7 +15,8 @@ rates are per core and a busy machine slows both sides alike:
   paper's settings (``DDPGConfig.paper()``, RMSprop, 512 units) likewise;
 * the implied wall time of one 800-step training episode at one update per step.
 
-Usage: ``python benchmarks/bench_rl.py [--steps 200] [--updates 200] [--num-envs 16]``.
+Usage: ``python benchmarks/bench_rl.py [--steps 200] [--updates 200] [--num-envs 16]
+[--updates-only]``.
 """
 
 from __future__ import annotations
@@ -111,10 +112,19 @@ def main() -> None:
     parser.add_argument("--updates", type=int, default=200)
     parser.add_argument("--num-envs", type=int, default=16)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--updates-only", action="store_true", help="skip the env figures")
     args = parser.parse_args()
     torch.set_num_threads(1)
     torch.set_flush_denormal(True)  # as rl.train does
 
+    if args.updates_only:
+        up = update_benchmarks(args.updates, args.repeat)
+        for name in ("shipped", "paper"):
+            fused, unfused = up[f"{name} fused"], up[f"{name} unfused"]
+            print(f"updates/s, {name:7s} settings, fused:         {fused:8.1f}")
+            print(f"updates/s, {name:7s} settings, unfused:       {unfused:8.1f}")
+            print(f"  fused / unfused:                          {fused / unfused:8.2f}")
+        return
     env = env_benchmarks(args.steps, args.num_envs, args.repeat)
     print(f"env steps/s, StewartPID-v0 (case 2):        {env['single']:8.1f}")
     print(f"bare simulator steps/s:                     {env['bare']:8.1f}")

@@ -4,10 +4,11 @@ Runs, in this process and in ``rl.train._train``'s order, the steps a training t
 its first episode and prints the CPU seconds (``time.process_time``) of each:
 
 1. imports (torch, the package, tensorboard's writer);
-2. the evaluation env and the paper PID's baseline rollout on the case's trajectory (the
-   first rollout also loads the numba kernels: from the cache in ``__pycache__``, or
-   compiled if the kernels' sources changed since the cache was written);
-3. the validation set: its trajectories (stroke-checked), envs and PID rollouts;
+2. the evaluation env and the paper PID's baseline on the case's trajectory (a rollout,
+   or the value remembered by an earlier run: ``rl.rollout.pid_baseline_max_abs_error_m``;
+   the first simulation also loads the numba kernels, from the cache in ``__pycache__``,
+   or compiled if the kernels' sources changed since the cache was written);
+3. the validation set: its trajectories (stroke-checked), envs and PID baselines (idem);
 4. the training env and its first reset (the PID's rise to the agent's start, cached);
 5. the learner (``DDPG(...)``; torch imports ``torch._dynamo`` on a first optimiser);
 6. the TensorBoard writer.
@@ -42,15 +43,15 @@ def phases(case: int) -> list[tuple[str, float]]:
     from torch.utils.tensorboard import SummaryWriter
 
     from rl.ddpg import DDPG
-    from rl.rollout import fixed_gains_rollout
+    from rl.rollout import baseline_cache_dir, pid_baseline_max_abs_error_m
     from rl.train import Args, _validation_envs, make_env
 
     mark("imports (torch, package, tensorboard)")
     args = Args(case=case)
     eval_env = make_env(args, evaluation=True)
     start = eval_env.trajectory.motion_start_s
-    fixed_gains_rollout(eval_env, *eval_env.warmup_gains).max_abs_error_m(start)
-    mark("eval env + PID baseline rollout (numba kernels loaded)")
+    pid_baseline_max_abs_error_m(eval_env, start)
+    mark(f"eval env + PID baseline (numba kernels loaded; remembered in {baseline_cache_dir()})")
     _validation_envs(args)
     mark(f"validation set: {len(args.validation.seeds)} trajectories, envs, PID rollouts")
     env = make_env(args)
