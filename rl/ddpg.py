@@ -398,12 +398,14 @@ class _SoftTargets:
                 [*source.parameters(), *source.buffers()],
                 strict=True,
             ):
+                # the tensors themselves (not .data views): a deep copy of the learner
+                # then maps them onto the copy's own parameters
                 if t.dtype.is_floating_point:
-                    self.t_float.append(t.data)
-                    self.s_float.append(s.data)
+                    self.t_float.append(t)
+                    self.s_float.append(s)
                 else:
-                    self.t_other.append(t.data)
-                    self.s_other.append(s.data)
+                    self.t_other.append(t)
+                    self.s_other.append(s)
 
     @torch.no_grad()
     def __call__(self, tau: float) -> None:

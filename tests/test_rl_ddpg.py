@@ -467,3 +467,17 @@ def test_cuda_direct_fused_adam_and_checkpoints(tmp_path, monkeypatch):
     )
     s = np.array([0.3, -0.7], np.float32)
     np.testing.assert_allclose(on_cpu.policy(s), first.policy(s), rtol=1e-5, atol=1e-6)
+
+
+def test_a_deep_copy_of_a_learner_updates_its_own_targets():
+    config = dataclasses.replace(SMALL, optimizer="adam")
+    agent = _filled_agent(config)
+    agent.update()
+    twin = copy.deepcopy(agent)
+    for _ in range(3):
+        assert twin.update() == agent.update()
+    _same_learners(agent, twin)
+    assert not any(
+        a.data_ptr() == b.data_ptr()
+        for a, b in zip(agent.actor_target.parameters(), twin.actor_target.parameters(), strict=True)
+    )
