@@ -16,7 +16,10 @@ every cylinder, the smallest spike peak (max |e| over [5.0, 5.0 + ``--window-s``
 
 and prints the best reduction of the spike against the PID's max over t >= 5 s, per
 cylinder. If the best over everything searched is below 20 % for some cylinder, no policy
-in the searched classes meets the bar there (evidence, not a proof over all schedules).
+in the searched classes meets the bar there. It is not a bound over all policies: both
+classes give every cylinder the same gains, and on 17 Dec 2026 the shipped case-1 policy
+(per-cylinder, state-dependent gains) cut cylinder 5's spike by 17.3 % where these
+classes reach 7.7 %.
 
 Run: ``python scripts/case1_bar_bound.py --case 1`` (about a minute on a free core).
 """
