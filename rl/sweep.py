@@ -66,8 +66,10 @@ class Args:
     out: Path = Path("out/sweep")
     """Output directory (see the module docstring); an existing one is resumed."""
     address: str | None = None
-    """Address of an existing Ray cluster ('auto', or host:port); default: start a local
-    Ray here with --num-cpus."""
+    """Address of an existing Ray cluster ('auto', or host:port; a 127.x one is joined on
+    the loopback); default: start a local Ray here with --num-cpus, listening on 127.0.0.1
+    only. A cluster with token authentication (Ray's default for one started by ray.init,
+    or by ray start when ~/.ray/auth_token exists) needs RAY_AUTH_MODE=token here."""
     num_cpus: int | None = None
     """CPUs of the local Ray (default: all the machine's cores); one run per CPU."""
     sequential: bool = False
@@ -397,6 +399,63 @@ class _Log:
         self.f.close()
 
 
+#: Ray's single-machine mode (the default on macOS and Windows): with it off, Ray resolves
+#: a node address of 127.0.0.1 to the machine's network address and binds its gRPC servers
+#: (GCS, raylet, object manager, every worker) on all interfaces; with it on, every server
+#: of a local Ray listens on the loopback interface (tests/test_sweep_ray_network.py).
+RAY_CLUSTER_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
+
+def is_loopback_address(address: str) -> bool:
+    """Whether a Ray address ('host:port', '[v6]:port' or 'host') is this machine's loopback."""
+    host = address.split("://", 1)[-1]
+    if host.startswith("["):
+        host = host[1 : host.find("]")]
+    elif host.count(":") == 1:
+        host = host.split(":")[0]
+    return host in ("localhost", "::1") or host.startswith("127.")
+
+
+@contextlib.contextmanager
+def ray_on_loopback() -> Any:
+    """Within: Ray in its single-machine mode, so that a Ray started (or joined) here binds
+    and connects on 127.0.0.1 only. Sets the environment variable that Ray reads at import
+    (inherited by the Ray processes started within) and Ray's constant if Ray is imported
+    already; both are restored on exit."""
+    previous = os.environ.get(RAY_CLUSTER_ENV)
+    os.environ[RAY_CLUSTER_ENV] = "0"
+    from ray._private import ray_constants
+
+    constant = ray_constants.ENABLE_RAY_CLUSTER
+    ray_constants.ENABLE_RAY_CLUSTER = False
+    try:
+        yield
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = constant
+        if previous is None:
+            os.environ.pop(RAY_CLUSTER_ENV, None)
+        else:
+            os.environ[RAY_CLUSTER_ENV] = previous
+
+
+def init_local_ray(num_cpus: int | None = None, **kwargs: Any) -> Any:
+    """Start a Ray on this machine whose servers all listen on 127.0.0.1 (no dashboard, no
+    usage statistics); ``ray.init``'s context. ``num_cpus`` defaults to the machine's cores."""
+    import ray
+
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    options: dict[str, Any] = {
+        "num_cpus": num_cpus or os.cpu_count(),
+        "include_dashboard": False,
+        "log_to_driver": False,
+        "logging_level": logging.ERROR,
+        "object_store_memory": 256 * 1024**2,
+        **kwargs,
+    }
+    with ray_on_loopback():
+        return ray.init(_node_ip_address="127.0.0.1", **options)
+
+
 class _RayPool:
     """Runs as Ray tasks, one CPU each; at most as many running as the cluster has CPUs."""
 
@@ -405,19 +464,15 @@ class _RayPool:
 
         self.ray = ray
         self.started = not ray.is_initialized()
-        if self.started:
-            os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
-            local = address is None
-            ray.init(
-                address=address,
-                num_cpus=(num_cpus or os.cpu_count()) if local else None,
-                include_dashboard=False,
-                log_to_driver=False,
-                logging_level=logging.ERROR,
-                object_store_memory=(256 * 1024**2) if local else None,
-                # a local Ray's servers listen on the loopback interface only
-                _node_ip_address="127.0.0.1" if local else None,
-            )
+        if self.started and address is None:
+            init_local_ray(num_cpus)
+        elif self.started and address is not None:
+            # a cluster on this machine's loopback is joined on the loopback (else Ray
+            # would look for it at the machine's network address)
+            join = ray_on_loopback() if is_loopback_address(address) else contextlib.nullcontext()
+            with join:
+                ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR)
+        self.address = ray.get_runtime_context().gcs_address
         self.slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
         self.remote = ray.remote(num_cpus=1, max_retries=0)(execute)
         self.refs: dict[Any, str] = {}
@@ -579,6 +634,10 @@ def run_sweep(
     log("sweep", spec=spec.name, runs=len(runs), complete=state.count("done"))
     t0 = time.monotonic()
     pool = _SequentialPool() if sequential else _RayPool(address, num_cpus)
+    where = getattr(pool, "address", None)
+    log("pool", pool="sequential" if sequential else "ray", address=where, slots=pool.slots)
+    if not quiet and where is not None:
+        print(f"{spec.name}: on Ray at {where}, {pool.slots} run(s) at a time", flush=True)
     handlers = _stop_on_signals()
     # a progress bar on a terminal; one line per finished run in a log file
     lines = not quiet and not sys.stderr.isatty()

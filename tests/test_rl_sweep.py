@@ -183,13 +183,9 @@ def _events(out: Path) -> list[dict]:
 @pytest.fixture(scope="module")
 def ray_session():
     ray = pytest.importorskip("ray")
-    ray.init(
-        num_cpus=2,
-        include_dashboard=False,
-        log_to_driver=False,
-        logging_level="ERROR",
-        _node_ip_address="127.0.0.1",
-    )
+    from rl.sweep import init_local_ray
+
+    init_local_ray(2)  # on the loopback only, like the sweep's own
     yield ray
     ray.shutdown()
 
