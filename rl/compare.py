@@ -757,7 +757,12 @@ def study_markdown(summary: dict[str, Any]) -> list[str]:
         "",
         head,
     ]
-    names = {"ddpg_pid": "DDPG-PID", "best_fixed": "best fixed gains"}
+    names = {
+        "ddpg_pid": "DDPG-PID",
+        "best_fixed": "best fixed gains",
+        "pid+ff": "pid+ff (model-based)",
+        "pid+ff+load": "pid+ff+load (model-based)",
+    }
     for ctrl, label in names.items():
         if ctrl in per:
             p = per[ctrl]

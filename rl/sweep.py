@@ -229,9 +229,22 @@ def _controller(
         done = json.loads((run_dir(out, run.deps[0]) / DONE).read_text())
         gains = (np.array(done["kp"]), np.array(done["ki"]), np.array(done["kd"]))
         return kwargs, (lambda env: fixed_gains_rollout(env, *gains)), {}
-    if run.controller != "pid":  # a controller the env resolves by name
-        kwargs = {**kwargs, "controller": run.controller}
+    if run.controller != "pid":  # a controller the env resolves by name (model-based)
+        kwargs = {**kwargs, "controller": run.controller, "controller_params": nominal_model()}
     return kwargs, (lambda env: fixed_gains_rollout(env, *PID_GAINS)), {}
+
+
+def nominal_model() -> dict[str, Any]:
+    """A model-based controller's model of the plant: the nominal (calibrated) actuator and
+    inertia, whatever plant it runs on. Without it the simulator would hand the controller
+    the perturbed plant's own parameters, i.e. retune it to every variant."""
+    from stewart_pin.hydraulics import ActuatorParams
+    from stewart_pin.params import Inertia
+
+    return {
+        "actuator": dataclasses.asdict(ActuatorParams()),
+        "inertia": dataclasses.asdict(Inertia()),
+    }
 
 
 def _evaluate(spec: ExperimentSpec, run: Run, d: Path, out: Path) -> dict[str, Any]:

@@ -144,6 +144,27 @@ def test_search_over_several_trajectories_scores_the_mean_worst_ratio():
     assert any(e["score"] == pytest.approx(1.0) for e in found.evaluations)
 
 
+def test_a_model_based_controller_keeps_the_nominal_model_on_a_perturbed_plant(tmp_path):
+    """Evaluated without retuning: on payload +30 % the feedforward still models 1000 kg
+    (left to itself the simulator would give the controller the plant's 1300 kg)."""
+    from rl.env import StewartPIDEnv
+    from rl.sweep import _controller
+    from stewart_pin.hydraulics import ActuatorParams
+    from stewart_pin.params import Inertia
+    from stewart_pin.trajectories import paper_case
+
+    spec = spec_from_dict(_spec(controllers=["pid", "pid+ff+load"]))
+    run = next(r for r in spec.runs() if r.controller == "pid+ff+load" and r.plant == "payload+30%")
+    kwargs, _, _ = _controller(spec, run, tmp_path)
+    plant = spec.plants[run.plant].simulator_kwargs()
+    assert plant["inertia"].platform_mass_kg == pytest.approx(1300.0)
+    env = StewartPIDEnv(**{**kwargs, "trajectory": paper_case(run.case), "simulator_kwargs": plant})
+    model = env.controller.resolved(ActuatorParams(), plant["inertia"])  # what the simulator does
+    assert model.name == "pid+ff+load" and model.inertia == Inertia()
+    unguarded = StewartPIDEnv(trajectory=paper_case(run.case), controller="pid+ff+load")
+    assert unguarded.controller.resolved(ActuatorParams(), plant["inertia"]).inertia == plant["inertia"]
+
+
 TINY_SPEC = """
 name = "tiny"
 cases = [2]
@@ -260,6 +281,64 @@ def test_a_stopped_sweep_resumes_without_running_anything_twice(tmp_path, ray_se
     text = (out / "report.md").read_text()
     assert "Selection rule" in text and "validation: largest mean" in text
     assert (out / "learning_curves.png").exists() and (out / "performance_profile.png").exists()
+
+
+SAME_RUNS = """
+name = "same"
+cases = [2]
+seeds = [0, 1]
+controllers = ["pid", "ddpg_pid"]
+[train]
+episodes = 3
+episode_steps = 40
+duration_s = 6.0
+eval_every = 3
+[train.ddpg]
+hidden_sizes = [32, 32]
+batch_size = 16
+learning_starts = 32
+[trajectory_sets.validation]
+kind = "sines"
+seeds = [1000]
+[trajectory_sets.test]
+kind = "paper"
+[evaluate]
+trajectory_sets = ["test"]
+"""
+
+
+@pytest.mark.slow
+def test_ray_and_sequential_pools_give_the_same_numbers(tmp_path, ray_session):
+    """A seed fixes a run wherever it runs: the same spec on Ray's workers (a worker runs
+    several runs one after another; Ray sets OMP_NUM_THREADS=1 there) and one after
+    another in this process gives the same training logs and evaluations, bit for bit."""
+    import tomllib
+
+    import pandas as pd
+
+    from rl.sweep import build_table, run_dir, run_sweep
+
+    spec = spec_from_dict(tomllib.loads(SAME_RUNS), SAME_RUNS)
+    tables, logs = {}, {}
+    for mode in ("sequential", "ray"):
+        out = tmp_path / mode
+        assert run_sweep(spec, out, sequential=mode == "sequential", quiet=True) == 0
+        t = build_table(spec, out)
+        tables[mode] = t[t["kind"] == "evaluation"].sort_values("run_id").reset_index(drop=True)
+        logs[mode] = {
+            s: pd.read_csv(run_dir(out, f"train/case2/seed{s}") / "progress.csv")
+            for s in spec.seeds
+        }
+    cols = [f"max_abs_error_m_{i + 1}" for i in range(6)]
+    assert len(tables["ray"]) == 3
+    np.testing.assert_array_equal(tables["sequential"][cols], tables["ray"][cols])
+    for s in spec.seeds:
+        a, b = logs["sequential"][s], logs["ray"][s]
+        numbers = [c for c in a.columns if "wall" not in c and not c.endswith("per_s")]
+        assert a["updates"].iloc[-1] > 0  # the networks were trained, not just rolled out
+        pd.testing.assert_frame_equal(a[numbers], b[numbers], check_exact=True)
+    # and the seeds differ from each other (the comparison is not between constants)
+    assert not logs["ray"][0]["return"].equals(logs["ray"][1]["return"])
 
 
 def test_sweep_commands_reject_a_bad_spec_and_a_foreign_directory(tmp_path, capsys):
