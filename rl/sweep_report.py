@@ -446,6 +446,14 @@ def report_markdown(
         lines.append(
             f"| {labels[ctrl]} | {_pct(a['iqm'])} | [{_pct(a['ci'][0])}, {_pct(a['ci'][1])}] |"
         )
+    lines += [
+        "",
+        "The worst-cylinder *reduction* compares each cylinder with the PID on the same "
+        "cylinder: a controller whose every error is far below the PID's can still score "
+        "below zero on the cylinder where the PID's own error is smallest (in both paper "
+        "cases cylinder 5, whose peak is the motion-start transient). The worst-cylinder "
+        "*error* is in the first column (`test`) of the generalisation tables.",
+    ]
     if "probability_of_improvement" in stats:
         poi = stats["probability_of_improvement"]
         lines += [
