@@ -168,7 +168,7 @@ def pid_baseline_max_abs_error_m(env: StewartPIDEnv, from_s: float) -> np.ndarra
     The value depends only on the env's settings and the code, so it is remembered in
     :func:`baseline_cache_dir` under a digest of the env (pickled, before its first
     reset: trajectory, plant, controller, gain box, recording) and of the code
-    (:func:`_code_fingerprint`): a training's start-up then skips its four PID rollouts
+    (``_code_fingerprint``): a training's start-up then skips its four PID rollouts
     (test trajectory and validation set, ~8 CPU-s) when the same case was run before on
     the same code. A changed source file, library version or env setting is another
     digest; an unreadable or damaged cache file is recomputed and rewritten (atomically).
