@@ -19,7 +19,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from test_viz_server_bind import _LISTEN, _address
 
 pytestmark = [
