@@ -195,9 +195,11 @@ FILE_ENV_KWARGS = (
     "gain_box",
     "controller",
     "controller_params",
+    "privileged_observation",
 )
-"""The env settings a policy file may carry (what ``stewart-pin train`` writes, the box, and
-the controller whose gains the agent sets with its model, checked by the env)."""
+"""The env settings a policy file may carry (what ``stewart-pin train`` writes, the box, the
+controller whose gains the agent sets with its model, checked by the env, and the critic's
+extra observation of an asymmetric actor-critic, which the policy itself ignores)."""
 MAX_FILE_DURATION_S = 600.0
 """Longest evaluation a policy file may ask for (30 times the paper's 20 s)."""
 

@@ -104,6 +104,24 @@ class DDPGConfig:
     noise: NoiseConfig = field(default_factory=lambda: GENERAL_NOISE)
     """Exploration noise on normalised actions: Gaussian, std 0.1 by default
     (Table 2: OU, 'variance' 50, decay 1e-4)."""
+    twin_critics: bool = False
+    """Clipped double-Q learning (Fujimoto et al. 2018, TD3): two critics, each regressed
+    on the smaller of their two target values; the actor ascends the first. False: one
+    critic (DDPG, the paper)."""
+    target_noise: float = 0.0
+    """Target policy smoothing (TD3): std of the Gaussian noise added to the target actor's
+    normalised action in the critic's target, clipped to +-``target_noise_clip`` and
+    then to [-1, 1]. 0: none (DDPG, the paper)."""
+    target_noise_clip: float = 0.5
+    """Bound on the target policy smoothing noise (TD3: 0.5)."""
+    policy_delay: int = 1
+    """The actor and the target networks are updated once every this many critic updates
+    (TD3: 2). 1: every update (DDPG, the paper)."""
+    actor_inputs: int | None = None
+    """The actor (the policy) sees the first this many observation entries and the critic
+    all of them: an asymmetric actor-critic (Pinto et al. 2018), for an observation whose
+    tail holds what only training can know (``StewartPIDEnv(privileged_observation=True)``
+    with 24: the policy keeps the paper's observation). None: both see everything."""
     initial_action: tuple[float, ...] | None = None
     """If given, the actor's output bias is set to atanh(initial_action) (values in
     (-1, 1), one per action or one for all) so the untrained policy starts there instead
@@ -156,6 +174,10 @@ class DDPGConfig:
         "update_every": Range(ge=1),
         "updates_per_step": Range(ge=0, le=1000),
         "reward_scale": Range(gt=0),
+        "target_noise": Range(ge=0, le=10),
+        "target_noise_clip": Range(ge=0, le=10),
+        "policy_delay": Range(ge=1, le=1000),
+        "actor_inputs": Range(ge=1),
         "initial_action": Range(gt=-1, lt=1),
         "seed": Range(ge=0),
     }
@@ -237,6 +259,21 @@ class Critic(nn.Module):
         return self.net(torch.cat([obs, action], dim=-1))
 
 
+class TwinCritic(nn.Module):
+    """Two independent critics (TD3's clipped double Q); ``forward`` is the first one's."""
+
+    def __init__(self, q1: Critic, q2: Critic):
+        super().__init__()
+        self.q1, self.q2 = q1, q2
+
+    def forward(self, obs: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        return self.q1(obs, action)
+
+    def both(self, obs: torch.Tensor, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both critics' values, one forward pass each."""
+        return self.q1(obs, action), self.q2(obs, action)
+
+
 def box_dims(observation_space: gym.Space, action_space: gym.Space) -> tuple[int, int]:
     """Flat sizes of a Box observation and a bounded Box action space (else ValueError)."""
     if not isinstance(observation_space, gym.spaces.Box) or len(observation_space.shape) != 1:
@@ -316,7 +353,9 @@ def _direct_fused_adam_args(optimizer: torch.optim.Optimizer) -> list[tuple] | N
             if p.grad is None or not state or p.grad.is_sparse:
                 return None
             for lst, t in zip(
-                lists, (p, p.grad, state["exp_avg"], state["exp_avg_sq"], state["step"]), strict=True
+                lists,
+                (p, p.grad, state["exp_avg"], state["exp_avg_sq"], state["step"]),
+                strict=True,
             ):
                 lst.append(t)
     devices = {t.device for lists in by_decay.values() for t in lists[0]}
@@ -451,10 +490,23 @@ class DDPG:
         self.observation_space, self.action_space = observation_space, action_space
         self.device = resolve_device(config.device)
         hidden, bn = tuple(config.hidden_sizes), config.batch_norm
+        if config.actor_inputs is not None and config.actor_inputs > self.obs_dim:
+            raise ParameterError(
+                f"DDPGConfig.actor_inputs = {config.actor_inputs} exceeds the observation's "
+                f"{self.obs_dim} entries"
+            )
+        self.actor_inputs = self.obs_dim if config.actor_inputs is None else config.actor_inputs
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(config.seed)
-            self.actor = Actor(self.obs_dim, self.act_dim, hidden, bn)
-            self.critic = Critic(self.obs_dim, self.act_dim, hidden, bn)
+            self.actor = Actor(self.actor_inputs, self.act_dim, hidden, bn)
+            critic = Critic(self.obs_dim, self.act_dim, hidden, bn)
+            # the second critic is drawn after the first, so one critic is initialised
+            # exactly as without twins
+            self.critic: Critic | TwinCritic = (
+                TwinCritic(critic, Critic(self.obs_dim, self.act_dim, hidden, bn))
+                if config.twin_critics
+                else critic
+            )
         if config.initial_action is not None:
             start = np.broadcast_to(np.asarray(config.initial_action, float), (self.act_dim,))
             last = self.actor.net[-1]
@@ -478,10 +530,14 @@ class DDPG:
         self.critic_optimizer = _optimizer(
             _param_groups(self.critic, config.l2), config.critic_lr, config
         )
-        seeds = np.random.SeedSequence(config.seed).spawn(3)
+        seeds = np.random.SeedSequence(config.seed).spawn(4)
         self.sample_rng = np.random.default_rng(seeds[0])
         self.noise = make_noise((self.act_dim,), config.noise, np.random.default_rng(seeds[1]))
         self.warmup_rng = np.random.default_rng(seeds[2])
+        # the target policy smoothing noise (TD3), drawn on the learner's device
+        self.target_noise_rng = torch.Generator(device=self.device)
+        self.target_noise_rng.manual_seed(int(seeds[3].generate_state(1, np.uint64)[0] >> 1))
+        self._last_actor_loss = torch.zeros((), device=self.device)
         self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, self.act_dim)
         self.global_step = 0  # environment steps taken while learning
         self.updates = 0  # gradient updates done
@@ -504,6 +560,7 @@ class DDPG:
         """
         _set_training(self._actor_modules, False)
         obs = torch.as_tensor(np.asarray(observation, dtype=np.float32), device=self.device)
+        obs = obs[..., : self.actor_inputs]
         if obs.ndim == 1:
             return self.actor(obs.unsqueeze(0))[0].cpu().numpy().astype(np.float64)
         return self.actor(obs).cpu().numpy().astype(np.float64)
@@ -543,35 +600,60 @@ class DDPG:
         backward pass that stops at the actor's parameters (the critic's weight gradients
         of the actor loss are never computed), mode switches without recursion, and both
         target networks tracked by one multi-tensor lerp; one host sync, for the losses.
+        With TD3's options (``twin_critics``, ``target_noise``, ``policy_delay``) the
+        critic step regresses both critics on the smaller target value of the smoothed
+        target action, and the actor step and the targets run every ``policy_delay``-th
+        update ("loss/actor" is then the last actor step's).
         """
         c = self.config
         batch = self.buffer.sample(c.batch_size, self.sample_rng, self.device)
         with torch.no_grad():
-            next_q = self.critic_target(
-                batch.next_observations, self.actor_target(batch.next_observations)
-            )
+            next_action = self.actor_target(batch.next_observations[:, : self.actor_inputs])
+            if c.target_noise > 0:
+                smoothing = torch.randn(
+                    next_action.shape, generator=self.target_noise_rng, device=self.device
+                )
+                smoothing = (smoothing * c.target_noise).clamp(
+                    -c.target_noise_clip, c.target_noise_clip
+                )
+                next_action = (next_action + smoothing).clamp(-1.0, 1.0)
+            if isinstance(self.critic_target, TwinCritic):
+                next_q = torch.minimum(
+                    *self.critic_target.both(batch.next_observations, next_action)
+                )
+            else:
+                next_q = self.critic_target(batch.next_observations, next_action)
             target_q = batch.rewards + c.gamma * (1.0 - batch.terminated) * next_q
 
         _set_training(self._critic_modules, True)
-        critic_loss = nn.functional.mse_loss(
-            self.critic(batch.observations, batch.actions), target_q
-        )
+        if isinstance(self.critic, TwinCritic):
+            q1, q2 = self.critic.both(batch.observations, batch.actions)
+            critic_loss = nn.functional.mse_loss(q1, target_q) + nn.functional.mse_loss(
+                q2, target_q
+            )
+        else:
+            critic_loss = nn.functional.mse_loss(
+                self.critic(batch.observations, batch.actions), target_q
+            )
         _zero_grad(self._critic_params)
         critic_loss.backward()
         clip_gradients(self._critic_params, c.critic_grad_clip, c.clip_method)
         optimizer_step(self.critic_optimizer)
 
-        _set_training(self._actor_modules, True)
-        _set_training(self._critic_modules, False)
-        actor_loss = -self.critic(batch.observations, self.actor(batch.observations)).mean()
-        _zero_grad(self._actor_params)
-        actor_loss.backward(inputs=self._actor_params)
-        clip_gradients(self._actor_params, c.actor_grad_clip, c.clip_method)
-        optimizer_step(self.actor_optimizer)
-
-        self._soft_targets(c.tau)
+        if self.updates % c.policy_delay == 0:
+            _set_training(self._actor_modules, True)
+            _set_training(self._critic_modules, False)
+            actor_loss = -self.critic(
+                batch.observations, self.actor(batch.observations[:, : self.actor_inputs])
+            ).mean()
+            _zero_grad(self._actor_params)
+            actor_loss.backward(inputs=self._actor_params)
+            clip_gradients(self._actor_params, c.actor_grad_clip, c.clip_method)
+            optimizer_step(self.actor_optimizer)
+            self._soft_targets(c.tau)
+            self._last_actor_loss = actor_loss.detach()
         self.updates += 1
-        critic_value, actor_value = torch.stack([critic_loss, actor_loss]).tolist()
+        critic_value, actor_value = torch.stack([critic_loss, self._last_actor_loss]).tolist()
         return {"loss/critic": critic_value, "loss/actor": actor_value, "q/mean": -actor_value}
 
     # ----------------------------------------------------------------------------- state
@@ -586,6 +668,7 @@ class DDPG:
             "noise": self.noise.state_dict(),
             "sample_rng": self.sample_rng.bit_generator.state,
             "warmup_rng": self.warmup_rng.bit_generator.state,
+            "target_noise_rng": self.target_noise_rng.get_state(),
             "counters": {
                 "global_step": self.global_step,
                 "updates": self.updates,
@@ -607,6 +690,8 @@ class DDPG:
         self.sample_rng.bit_generator.state = state["sample_rng"]
         if "warmup_rng" in state:  # files before the warm-up existed had none
             self.warmup_rng.bit_generator.state = state["warmup_rng"]
+        if "target_noise_rng" in state:  # files before TD3's options existed had none
+            self.target_noise_rng.set_state(state["target_noise_rng"])
         counters = state["counters"]
         self.global_step, self.updates = int(counters["global_step"]), int(counters["updates"])
         self.episodes = int(counters["episodes"])
@@ -621,6 +706,12 @@ def unfused_update(agent: DDPG) -> dict[str, float]:
     update against bit for bit, and the baseline of ``benchmarks/bench_rl.py``.
     """
     c = agent.config
+    if c.twin_critics or c.target_noise > 0 or c.policy_delay != 1 or c.actor_inputs is not None:
+        raise ValueError(
+            "unfused_update is the DDPG update as first written: twin_critics=False, "
+            f"target_noise=0, policy_delay=1, actor_inputs=None (got {c.twin_critics}, "
+            f"{c.target_noise}, {c.policy_delay}, {c.actor_inputs})"
+        )
     batch = agent.buffer.sample(c.batch_size, agent.sample_rng, agent.device)
     with torch.no_grad():
         next_q = agent.critic_target(

@@ -26,6 +26,10 @@ if TYPE_CHECKING:
 
 ENV_ID = "StewartPID-v0"
 AGENT_STEP_S = 0.02
+OBS_DIM = 24
+"""The paper's observation: displacements, errors, error integrals, currents (6 each)."""
+PRIVILEGED_DIM = 12
+"""Extra values of ``privileged_observation``: the reference's next two steps per leg."""
 """Agent sample time (Table 2: 0.02 s)."""
 
 TASK_IDS = {1: "StewartPID-Case1-v0", 2: "StewartPID-Case2-v0"}
@@ -354,6 +358,14 @@ class StewartPIDEnv(gym.Env):
       (None: the plant's), and a ``controller`` section for its options (``preview_s``).
     * ``record`` (bool, False): keep the whole run in the simulator (``env.simulator.recording()``).
     * ``render_mode`` (None, "rgb_array" or "human").
+    * ``privileged_observation`` (bool, False): append 12 values after the paper's 24 that
+      a deployed policy would not be given but a critic may be (an asymmetric
+      actor-critic, Pinto et al. 2018; ``DDPGConfig.actor_inputs`` = 24 keeps the actor
+      on the paper's observation): for each leg, the reference displacement change over
+      the next agent step (indices 24-29) and over the one after (30-35), divided by
+      ``obs_scales.error_scale_m``. The trajectory is known in advance, so these are
+      exact; they explain the part of the next errors that the paper's observation
+      cannot (the reference's velocity).
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": round(1 / AGENT_STEP_S)}
@@ -379,6 +391,7 @@ class StewartPIDEnv(gym.Env):
         controller: str = "pid",
         controller_params: dict | None = None,
         render_mode: str | None = None,
+        privileged_observation: bool = False,
     ) -> None:
         super().__init__()
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -449,15 +462,21 @@ class StewartPIDEnv(gym.Env):
             simulator=kw.get("config"),
         )
 
+        if not isinstance(privileged_observation, bool | np.bool_):
+            raise ParameterError(
+                f"privileged_observation = {privileged_observation!r} must be True or False"
+            )
+        self.privileged_observation = bool(privileged_observation)
+        self.obs_dim = OBS_DIM + (PRIVILEGED_DIM if self.privileged_observation else 0)
         clip = self.obs_scales.clip
-        self.observation_space = gym.spaces.Box(-clip, clip, (24,), np.float32)
+        self.observation_space = gym.spaces.Box(-clip, clip, (self.obs_dim,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (18,), np.float32)
 
         self._sim: Simulator | None = None  # built lazily: the plant is the expensive part
         self._start: Simulator | None = (
             None  # simulator state at agent_start_s, copied at every reset
         )
-        self._last_obs = np.zeros(24, np.float32)
+        self._last_obs = np.zeros(self.obs_dim, np.float32)
         self._ended: tuple[bool, bool] | None = None  # (terminated, truncated) once over
         self._last_info: dict[str, Any] = {}
         self._viewer: Any = None  # render_mode "human": the meshcat viewer, started on first use
@@ -494,7 +513,17 @@ class StewartPIDEnv(gym.Env):
                 sim.current_ma / s.current_scale_ma,
             ]
         )
+        if self.privileged_observation:
+            raw = np.concatenate([raw, self._privileged(sim)])
         return np.clip(raw, -s.clip, s.clip).astype(np.float32)
+
+    def _privileged(self, sim: Simulator) -> np.ndarray:
+        """The reference's displacement change over the next agent step and the one after,
+        per leg, in error scales: what the next errors depend on and the paper's 24
+        observations do not show (for a critic only, see ``privileged_observation``)."""
+        step = sim.config.agent_step_s
+        ahead = self.trajectory.delta_l(sim.t_s + step * np.arange(3.0))
+        return np.diff(ahead, axis=0).ravel() / self.obs_scales.error_scale_m
 
     def _outside(self, delta_l_m: np.ndarray) -> np.ndarray:
         lo, hi = self.stroke_limits_m

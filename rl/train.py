@@ -152,6 +152,12 @@ class Args:
     """Stop (checkpointed, resumable) after this many seconds of wall time; 0: no limit."""
     quiet: bool = False
     """No progress bar."""
+    privileged_critic: bool = False
+    """An asymmetric actor-critic: the critic also sees the reference's next two agent steps
+    per leg (``StewartPIDEnv(privileged_observation=True)``: the reference velocity, which
+    decides most of the next errors and which the paper's 24 observations lack), the
+    actor only the paper's 24 (``--ddpg.actor-inputs 24``), so the trained policy acts on
+    the paper's observation. False: actor and critic see the paper's 24 (the paper)."""
     controller: Literal["pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"] = "pid"
     """The controller whose PID gains the agent schedules (the env's ``controller``): the
     paper's PID, or the PID around the flow / flow-and-load feedforward."""
@@ -168,6 +174,7 @@ def env_kwargs(args: Args) -> dict[str, Any]:
         "reward": dataclasses.asdict(args.reward),
         "obs_scales": {"error_scale_m": scale, "integral_scale_ms": scale},
         **({} if args.controller == "pid" else {"controller": args.controller}),
+        **({"privileged_observation": True} if args.privileged_critic else {}),
     }
 
 
@@ -261,6 +268,10 @@ def check_args(args: Args) -> str | None:
         return f"--select-on must be one of {sorted(SELECTION_RULES)}, got {args.select_on!r}"
     if args.num_envs < 1:
         return f"--num-envs must be >= 1, got {args.num_envs}"
+    if args.privileged_critic and args.num_envs > 1:
+        return (
+            f"--privileged-critic needs --num-envs 1 (the vector env lacks it), got {args.num_envs}"
+        )
     if args.updates_per_step is not None and update_schedule(args.updates_per_step) is None:
         return (
             f"--updates-per-step must be 0, a whole number or 1/k for a whole k, "
@@ -372,6 +383,10 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
             **env_kwargs(args),
         )
     ddpg_config = dataclasses.replace(args.ddpg, seed=args.seed)
+    if args.privileged_critic and ddpg_config.actor_inputs is None:
+        from rl.env import OBS_DIM
+
+        ddpg_config = dataclasses.replace(ddpg_config, actor_inputs=OBS_DIM)
     if args.updates_per_step is not None:
         schedule = update_schedule(args.updates_per_step)
         assert schedule is not None  # a ratio without a schedule was refused above

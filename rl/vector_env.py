@@ -105,6 +105,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         kwargs.pop("render_mode", None)
         self.envs = [StewartPIDEnv(**{**kwargs, **(env_kwargs or [{}] * n)[j]}) for j in range(n)]
         first = self.envs[0]
+        if any(e.privileged_observation for e in self.envs):
+            raise ValueError(
+                "privileged_observation = True is not supported by StewartPIDVectorEnv "
+                "(num_envs > 1); use the single env"
+            )
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
         for j, e in enumerate(self.envs):

@@ -479,5 +479,86 @@ def test_a_deep_copy_of_a_learner_updates_its_own_targets():
     _same_learners(agent, twin)
     assert not any(
         a.data_ptr() == b.data_ptr()
-        for a, b in zip(agent.actor_target.parameters(), twin.actor_target.parameters(), strict=True)
+        for a, b in zip(
+            agent.actor_target.parameters(), twin.actor_target.parameters(), strict=True
+        )
     )
+
+
+TD3 = dataclasses.replace(SMALL, twin_critics=True, target_noise=0.2, policy_delay=2)
+
+
+def test_td3_options_learn_the_known_policy():
+    torch.set_num_threads(1)
+    env = LinearTarget()
+    agent = DDPG(env.observation_space, env.action_space, TD3)
+    learn(env, agent, total_episodes=150, seed=0)
+    after = policy_error(agent, env)
+    assert after < 0.15, f"mean |mu(s) - a*(s)| = {after:.3f} after 1500 steps (TD3 options)"
+
+
+def test_td3_update_against_its_definition():
+    """One update recomputed by hand from copies of the networks: the smoothed target
+    action (same noise draws), the smaller target Q, both critics' summed MSE, the actor
+    skipped on odd updates and the targets moved only with it."""
+    env = LinearTarget()
+    agent = DDPG(env.observation_space, env.action_space, TD3)
+    learn(env, agent, total_episodes=8, seed=2)  # some updates done, buffer filled
+    if agent.updates % 2 == 0:  # make the next update an actor-free one
+        agent.update()
+    assert agent.updates % 2 == 1
+    c = agent.config
+    ref = copy.deepcopy(agent)
+    actor_before = [p.detach().clone() for p in agent.actor.parameters()]
+    targets_before = [p.detach().clone() for p in agent.critic_target.parameters()]
+    losses = agent.update()
+
+    batch = ref.buffer.sample(c.batch_size, ref.sample_rng, ref.device)
+    with torch.no_grad():
+        a2 = ref.actor_target(batch.next_observations)
+        eps = torch.randn(a2.shape, generator=ref.target_noise_rng)
+        a2 = (a2 + (c.target_noise * eps).clamp(-0.5, 0.5)).clamp(-1, 1)
+        q1t = ref.critic_target.q1(batch.next_observations, a2)
+        q2t = ref.critic_target.q2(batch.next_observations, a2)
+        y = batch.rewards + c.gamma * (1 - batch.terminated) * torch.minimum(q1t, q2t)
+    ref.critic.train()
+    loss = ((ref.critic.q1(batch.observations, batch.actions) - y) ** 2).mean() + (
+        (ref.critic.q2(batch.observations, batch.actions) - y) ** 2
+    ).mean()
+    assert losses["loss/critic"] == pytest.approx(loss.item(), rel=1e-6)
+    for p, q in zip(agent.actor.parameters(), actor_before, strict=True):
+        assert torch.equal(p, q)  # delayed: no actor step on this update
+    for p, q in zip(agent.critic_target.parameters(), targets_before, strict=True):
+        assert torch.equal(p, q)  # nor a target step
+    agent.update()  # the next one moves both
+    assert any(
+        not torch.equal(p, q) for p, q in zip(agent.actor.parameters(), actor_before, strict=True)
+    )
+
+
+def test_td3_checkpoint_resumes_exactly(tmp_path):
+    env = LinearTarget()
+    straight = DDPG(env.observation_space, env.action_space, TD3)
+    straight_returns = [r.episode_return for r in learn(env, straight, 14, seed=3)]
+    first = DDPG(env.observation_space, env.action_space, TD3)
+    returns = [r.episode_return for r in learn(env, first, 9, seed=3)]
+    save_agent(tmp_path / "ckpt.pt", first, env_id="LinearTarget")
+    resumed, _ = load_agent(
+        tmp_path / "ckpt.pt", "LinearTarget", env.observation_space, env.action_space
+    )
+    returns += [r.episode_return for r in learn(env, resumed, 14, seed=3)]
+    assert returns == straight_returns
+    for a, b in zip(_params(straight), _params(resumed), strict=True):
+        assert torch.equal(a, b)
+
+
+def test_one_critic_is_initialised_as_without_twins():
+    env = LinearTarget()
+    one = DDPG(env.observation_space, env.action_space, SMALL)
+    two = DDPG(
+        env.observation_space, env.action_space, dataclasses.replace(SMALL, twin_critics=True)
+    )
+    for a, b in zip(one.critic.parameters(), two.critic.q1.parameters(), strict=True):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="twin_critics"):
+        unfused_update(two)
