@@ -32,7 +32,7 @@ from numba import njit
 
 from stewart_pin import hydraulics as H
 from stewart_pin.leg_kernels import leg_dynamics_into
-from stewart_pin.sim_kernels import GRAVITY, N_STATE, advance, legs_into
+from stewart_pin.sim_kernels import GRAVITY, N_STATE, legs_into, sample_controller
 from stewart_pin.step_kernels import (  # the statuses of advance_many_refreshed
     STATUS_END_STOP,
     STATUS_NON_FINITE,
@@ -597,9 +597,7 @@ def advance_many_batched(
     live = np.zeros(npad, np.bool_)
     fine = np.zeros(npad, np.bool_)
     lanes = np.zeros(npad, np.bool_)
-    dls = np.empty(6)
-    no_states = np.empty((0, N_STATE))
-    no_currents = np.empty((0, 6))
+    dlb = np.empty((n, 6))  # ΔL of each plant's current pose (m)
     for jp in range(npad):
         j = jp if jp < n else 0
         live[jp] = jp < n and active[j]
@@ -608,6 +606,9 @@ def advance_many_batched(
             done[j] = 0
         for a in range(N_STATE):
             x[a, jp] = states[j, a]
+    for j in range(n):
+        if live[j]:
+            legs_into(states[j], base[j], plat[j], leg0[j], dlb[j])
     for b in range(n_blocks):
         any_fine = False
         for j in range(n):
@@ -634,44 +635,29 @@ def advance_many_batched(
                     gc[(GHE + a) * NL + jj] = h_extra[j, a]
                     for c in range(6):
                         gc[(GME + 6 * a + c) * NL + jj] = m_extra[j, a, c]
-            # the controller, sampled by the scalar kernel (no substeps)
-            advance(
-                states[j],
-                pids[j],
-                gains[j],
-                refs[j],
-                block,
-                1,
-                pid_every,
-                0,
-                dt,
-                period,
-                tau,
-                limit,
-                modes[j],
-                ff_tables[j],
-                cks[j],
-                m_extra[j],
-                h_extra[j],
-                pk[j],
-                base[j],
-                plat[j],
-                leg0[j],
-                pp[j],
-                1,
-                no_states,
-                no_currents,
-                diag[j],
-                refine,
-                near_m,
-            )
+            # the controller, from the legs' lengths at the block's start (dlb)
+            if block % pid_every == 0:
+                sample_controller(
+                    states[j],
+                    pids[j],
+                    gains[j],
+                    refs[j],
+                    block,
+                    pid_every,
+                    period,
+                    tau,
+                    limit,
+                    modes[j],
+                    ff_tables[j],
+                    cks[j],
+                    dlb[j],
+                )
             for i in range(6):
                 g[j // NL, (GC + i) * NL + j % NL] = pids[j, 3, i]
             fine[j] = False
             if refine > 1 and n_sub > 0:
-                legs_into(states[j], base[j], plat[j], leg0[j], dls)
                 for i in range(6):
-                    if dls[i] < near_m or dls[i] > pk[j, H.P_STROKE] - near_m:
+                    if dlb[j, i] < near_m or dlb[j, i] > pk[j, H.P_STROKE] - near_m:
                         fine[j] = True
                 any_fine = any_fine or fine[j]
         for s in range(n_sub):
@@ -697,9 +683,11 @@ def advance_many_batched(
                 done[j] += 1
                 for a in range(6):  # the pose is all legs_into reads
                     states[j, a] = x[a, j]
-                legs_into(states[j], base[j], plat[j], leg0[j], dls)
+                # ΔL after the substep: also the next block's (the pose does not change
+                # in between), for its controller and its end-stop refinement
+                legs_into(states[j], base[j], plat[j], leg0[j], dlb[j])
                 for i in range(6):
-                    pen = max(-dls[i], dls[i] - pk[j, H.P_STROKE])
+                    pen = max(-dlb[j, i], dlb[j, i] - pk[j, H.P_STROKE])
                     if pen > diag[j, 0]:
                         diag[j, 0] = pen
                         diag[j, 1] = i

@@ -353,6 +353,53 @@ def rhs(state, current, m_extra, h_extra, use_platform, pk, base, plat, leg0, pl
 
 
 @njit(cache=True)
+def sample_controller(
+    state, pid, gains, ref, block, pid_every, period, tau, limit, mode, ff_table, ck, dl
+):
+    """One sample of the six position controllers at the start of block ``block``.
+
+    ``dl`` (6,) the measured piston displacements of ``state`` (m, :func:`legs_into`); the
+    other arguments are :func:`advance`'s.  Updates ``pid`` (7, 6) in place: its row 3
+    holds the new current (mA).  Nothing allocated: the batched kernels call it once per
+    plant and PID sample (:mod:`stewart_pin.batch_kernels`).
+    """
+    row_ref = block // pid_every
+    for i in range(6):
+        e = ref[row_ref, i] - dl[i]
+        if block > 0:
+            pid[4, i] += 0.5 * (e + pid[5, i]) * period
+        pid[5, i] = e
+        ff = 0.0
+        if mode > 0:
+            ff = feedforward_current_1(
+                mode,
+                dl[i],
+                state[24 + i],
+                state[30 + i],
+                state[42],
+                ff_table[row_ref],
+                i,
+                ck,
+            )
+        pid[6, i] = ff
+        u, pid[0, i], pid[1, i] = pid_update_1(
+            e,
+            pid[2, i],
+            pid[0, i],
+            pid[1, i],
+            gains[0, i],
+            gains[1, i],
+            gains[2, i],
+            period,
+            tau,
+            limit,
+            ff,
+        )
+        pid[2, i] = e
+        pid[3, i] = u
+
+
+@njit(cache=True)
 def advance(
     state,
     pid,
@@ -423,40 +470,9 @@ def advance(
         block = block0 + b
         if block % pid_every == 0:
             legs_into(state, base, plat, leg0, dl)
-            row_ref = block // pid_every
-            for i in range(6):
-                e = ref[row_ref, i] - dl[i]
-                if block > 0:
-                    pid[4, i] += 0.5 * (e + pid[5, i]) * period
-                pid[5, i] = e
-                ff = 0.0
-                if mode > 0:
-                    ff = feedforward_current_1(
-                        mode,
-                        dl[i],
-                        state[24 + i],
-                        state[30 + i],
-                        state[42],
-                        ff_table[row_ref],
-                        i,
-                        ck,
-                    )
-                pid[6, i] = ff
-                u, pid[0, i], pid[1, i] = pid_update_1(
-                    e,
-                    pid[2, i],
-                    pid[0, i],
-                    pid[1, i],
-                    gains[0, i],
-                    gains[1, i],
-                    gains[2, i],
-                    period,
-                    tau,
-                    limit,
-                    ff,
-                )
-                pid[2, i] = e
-                pid[3, i] = u
+            sample_controller(
+                state, pid, gains, ref, block, pid_every, period, tau, limit, mode, ff_table, ck, dl
+            )
         for i in range(6):
             current[i] = pid[3, i]
         reps, h = 1, dt

@@ -67,33 +67,33 @@ def test_rhs_batch_equals_the_scalar_right_hand_side_plant_by_plant():
         np.testing.assert_array_less(np.abs(o[B.OD : B.OD + 43, j] - ref) / scale, 1e-13)
 
 
-@pytest.mark.parametrize("num_envs", [16, 5])
-def test_batched_step_equals_the_scalar_batch(num_envs):
-    from rl.vector_env import StewartPIDVectorEnv
-
-    venv = StewartPIDVectorEnv(num_envs, case=2, agent_start_s=4.0)
-    venv.reset(seed=0)
-    v, cfg, n = venv, venv._cfg, num_envs
-    v._gains[:] = (
-        np.random.default_rng(0).uniform(0, 1, (n, 3, 6))
-        * np.array([11000.0, 1.0, 400.0])[None, :, None]
-    )
+def _both_batches(venv, n_calls=3):
+    """``n_calls`` agent steps of the vector env's plants through the scalar batch and the
+    SIMD batch, from the same start: {name: (states, pids, ΔL, status, done, diag)}."""
+    v, cfg = venv, venv._cfg
+    n = v.num_envs
     runs = {}
     for name, step in (("scalar", SK.advance_many_refreshed), ("batched", B.advance_many_batched)):
         st, pid = v._states.copy(), v._pids.copy()
         m, h, diag = v._m_extra.copy(), v._h_extra.copy(), v._diag.copy()
         status, done, dl = np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((n, 6))
         blocks = v._blocks.copy()
-        for _ in range(3):
+        active = np.ones(n, bool)
+        for _ in range(n_calls):
             step(
-                st, pid, v._gains, v._refs, blocks, np.ones(n, bool), v._mech_every,
+                st, pid, v._gains, v._refs, blocks, active, v._mech_every,
                 v._pid_every, v._mech_every, v._substeps, cfg.substep_s, cfg.pid_period_s,
                 cfg.derivative_filter_s, cfg.current_limit_ma, v._modes, v._ff, v._ck, m, h,
                 v._lp, v._pk, v._base, v._plat, v._leg0, v._pp, diag, cfg.end_stop_refine,
                 cfg.end_stop_margin_m, END_STOP_FAILURE_M, status, done, dl,
             )  # fmt: skip
-            blocks += v._mech_every
+            blocks[active] += v._mech_every
+            active &= status == SK.STATUS_OK
         runs[name] = (st, pid, dl, status, done, diag)
+    return runs
+
+
+def _assert_same(runs):
     (a_st, a_pid, a_dl, a_status, a_done, a_diag) = runs["scalar"]
     (b_st, b_pid, b_dl, b_status, b_done, b_diag) = runs["batched"]
     np.testing.assert_array_equal(a_status, b_status)
@@ -103,6 +103,78 @@ def test_batched_step_equals_the_scalar_batch(num_envs):
     np.testing.assert_allclose(b_dl, a_dl, rtol=0, atol=1e-13)
     np.testing.assert_allclose(b_pid, a_pid, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(b_diag, a_diag, rtol=0, atol=1e-13)
+
+
+def _random_gains(venv):
+    n = venv.num_envs
+    venv._gains[:] = (
+        np.random.default_rng(0).uniform(0, 1, (n, 3, 6))
+        * np.array([11000.0, 1.0, 400.0])[None, :, None]
+    )
+
+
+@pytest.mark.parametrize("num_envs", [16, 5])
+def test_batched_step_equals_the_scalar_batch(num_envs):
+    from rl.vector_env import StewartPIDVectorEnv
+
+    venv = StewartPIDVectorEnv(num_envs, case=2, agent_start_s=4.0)
+    venv.reset(seed=0)
+    _random_gains(venv)
+    _assert_same(_both_batches(venv))
+
+
+def test_batched_controllers_and_plants_differ_per_plant():
+    """One batch of plants that differ in controller (PID, PID + feedforward, PID +
+    feedforward + load), trajectory and actuator: the controllers sampled batch-wide equal
+    the scalar kernel's sampling (feedforward currents included), plant by plant."""
+    from rl.vector_env import StewartPIDVectorEnv
+
+    kinds = ["pid", "pid+ff", "pid+ff+load"]
+    plants = [
+        {
+            "controller": kinds[j % 3],
+            "case": 1 + j % 2,
+            "simulator_kwargs": {"actuator": ActuatorParams(supply_pressure_pa=14e6 + 2e5 * j)},
+        }
+        for j in range(6)
+    ]
+    venv = StewartPIDVectorEnv(6, env_kwargs=plants, agent_start_s=4.0)
+    venv.reset(seed=0)
+    assert venv._simd and sorted(set(venv._modes.tolist())) == [0, 1, 2]
+    _random_gains(venv)
+    runs = _both_batches(venv)
+    _assert_same(runs)
+    pid = runs["batched"][1]
+    assert np.all(pid[venv._modes == 0, 6] == 0.0)  # row 6: the feedforward current
+    assert np.all(np.abs(pid[venv._modes > 0, 6]).max(axis=1) > 0.01)
+
+
+def test_an_end_stop_in_one_plant_fails_that_plant_only():
+    """A piston driven through its end stop in one plant of the batch: that plant alone
+    gets STATUS_END_STOP (as in the scalar batch, with the same depth, cylinder and time);
+    the others step on as if it were not there."""
+    from rl.vector_env import StewartPIDVectorEnv
+
+    soft = ActuatorParams(end_stop_stiffness_n_per_m=1e5, end_stop_damping_ns_per_m=0.0)
+    plants = [{}, {}, {"simulator_kwargs": {"actuator": soft}}, {}, {}]
+    venv = StewartPIDVectorEnv(5, env_kwargs=plants, case=2, agent_start_s=4.0)
+    venv.reset(seed=0)
+    _random_gains(venv)
+    alone = _both_batches(venv)["batched"]
+    # plant 2's platform lowered until a piston is 30 mm through its (soft) bottom stop
+    dl = np.empty(6)
+    for _ in range(20):
+        K.legs_into(venv._states[2], venv._base[2], venv._plat[2], venv._leg0[2], dl)
+        venv._states[2, 2] -= dl.min() + 0.03
+    assert dl.min() == pytest.approx(-0.03, abs=1e-4)
+    runs = _both_batches(venv)
+    _assert_same(runs)
+    st, pid, dl, status, done, diag = runs["batched"]
+    assert status.tolist() == [SK.STATUS_OK] * 2 + [SK.STATUS_END_STOP] + [SK.STATUS_OK] * 2
+    assert diag[2, 0] > END_STOP_FAILURE_M and diag[2, 2] >= 0
+    others = [0, 1, 3, 4]
+    np.testing.assert_array_equal(st[others], alone[0][others])
+    np.testing.assert_array_equal(diag[others], alone[5][others])
 
 
 def test_only_isothermal_batches_take_the_simd_path():
