@@ -36,7 +36,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 
-from rl.env import _PAIRS, REWARD_TERMS, StewartPIDEnv
+from rl.env import REWARD_TERMS, StewartPIDEnv
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -44,6 +44,11 @@ if TYPE_CHECKING:
     from stewart_pin.simulator import Simulator
 
 __all__ = ["StewartPIDVectorEnv"]
+
+_SIGNALS = ("delta_l_m", "reference_delta_l_m", "error_m", "current_ma")
+"""The (N, 6) info arrays of the plants' signals, in :func:`rl.vector_kernels.finish_rows`'s order."""
+_INFO_FLOATS = len(REWARD_TERMS) + 1 + 6 * len(_SIGNALS) + 18
+"""Floats per plant of the numeric info arrays (reward terms, time, signals, gains)."""
 
 _CLOCKS = (
     "end_stop_refine",
@@ -113,56 +118,46 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, n)
         self.action_space = gym.vector.utils.batch_space(self.single_action_space, n)
 
-        # per-plant constants of the task, as arrays (N, ...)
+        # per-plant constants of the task, packed one row per plant (rl.vector_kernels)
+        from rl.vector_kernels import T_KT, pack_task
+
         boxes = [e.gain_box for e in self.envs]
         self._gain_low = np.stack([b.low for b in boxes])
         self._gain_span = np.stack([b.high - b.low for b in boxes])
-        rc = [e.reward_config for e in self.envs]
-
-        def col(values: list[float]) -> np.ndarray:  # one value per plant, as an (N, 1) column
-            return np.array(values, dtype=float)[:, None]
-
-        self._w = np.stack([np.asarray(r.error_weights) for r in rc])
-        self._r = {
-            name: col([getattr(r, name) for r in rc])
-            for name in (
-                "k_e_below",
-                "k_e_above",
-                "e_threshold_m2",
-                "k_emax",
-                "k_cp_below",
-                "k_cp_above",
-                "cp_threshold_m2",
-                "k_t",
-            )
-        }
-        sc = [e.obs_scales for e in self.envs]
-        self._obs_offset = np.concatenate(
-            [np.stack([np.full(6, s.delta_l_offset_m) for s in sc]), np.zeros((n, 18))], axis=1
-        )
-        self._obs_scale = np.concatenate(
-            [
-                np.stack([np.full(6, getattr(s, name)) for s in sc])
-                for name in (
-                    "delta_l_scale_m",
-                    "error_scale_m",
-                    "integral_scale_ms",
-                    "current_scale_ma",
-                )
-            ],
-            axis=1,
-        )
-        self._clip = first.obs_scales.clip
-        self._stroke_lo = col([e.stroke_limits_m[0] - e.stroke_tolerance_m for e in self.envs])
-        self._stroke_hi = col([e.stroke_limits_m[1] + e.stroke_tolerance_m for e in self.envs])
-        self._duration_s = col([e.trajectory.duration_s for e in self.envs])[:, 0]
-        self._k_t = self._r["k_t"]
+        self._task = pack_task(self.envs)
+        self._k_t = self._task[:, T_KT].copy()
+        self._clip = float(first.obs_scales.clip)
+        # the info arrays, views of one buffer (a step's infos: views of one copy of it)
+        self._info_buffer = np.zeros(_INFO_FLOATS * n)
+        self._failure = np.full(n, "", dtype=object)
+        self._info: dict[str, np.ndarray] = self._info_views(self._info_buffer, self._failure)
+        b = self._info_buffer
+        self._terms, self._t = b[: 4 * n].reshape(4, n), b[4 * n : 5 * n]
+        self._signals = b[5 * n : 29 * n].reshape(len(_SIGNALS), n, 6)
+        self._kgain = b[29 * n :].reshape(3, n, 6)
+        self._gain_rows = np.zeros((n, 18))
+        self._out = np.zeros((n, 6), bool)
+        self._beyond = np.zeros(n, bool)
+        self._none = np.zeros(n, bool)
+        self._all = np.ones(n, bool)
         self._built = False
         self._autoreset = np.zeros(n, bool)
         self._ended = np.zeros((n, 2), bool)  # (terminated, truncated) of a finished plant
         self._elapsed = np.zeros(n, np.int64)
         self._obs = np.zeros((n, 24), np.float32)
-        self._info: dict[str, np.ndarray] = {}
+
+    def _info_views(self, buffer: np.ndarray, failure: np.ndarray) -> dict[str, np.ndarray]:
+        """The info keys of :class:`~rl.env.StewartPIDEnv` (same order) as views of
+        ``buffer`` (``_INFO_FLOATS · N``: the reward terms, time, signals and gains)."""
+        n = self.num_envs
+        terms = buffer[: 4 * n].reshape(4, n)
+        signals = buffer[5 * n : 29 * n].reshape(len(_SIGNALS), n, 6)
+        gains = buffer[29 * n :].reshape(3, n, 6)
+        info = {f"reward/{k}": terms[i] for i, k in enumerate(REWARD_TERMS)}
+        info["t_s"] = buffer[4 * n : 5 * n]
+        info.update({k: signals[i] for i, k in enumerate(_SIGNALS)})
+        info.update(kp=gains[0], ki=gains[1], kd=gains[2], failure=failure)
+        return info
 
     # ------------------------------------------------------------------ batch state
     def _build(self) -> None:
@@ -293,20 +288,20 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         return self._obs.copy(), self._infos(mask)
 
     def _set_info(self, j: int, info: dict[str, Any]) -> None:
-        if not self._info:
-            n = self.num_envs
-            for k, v in info.items():
-                self._info[k] = np.zeros((n, *np.shape(v)))
-            self._info["failure"] = np.full(n, "", dtype=object)
         for k, v in info.items():
             self._info[k][j] = v
-        self._info["failure"][j] = info.get("failure", "")
+        self._failure[j] = info.get("failure", "")
 
     def _infos(self, rows: np.ndarray) -> dict[str, np.ndarray]:
+        """Gymnasium's infos: a copy of every array and its ``_key`` mask (``rows``)."""
+        info = self._info_views(self._info_buffer.copy(), self._failure.copy())
+        masks = np.empty((len(info), self.num_envs), bool)
+        masks[:] = rows
+        masks[-1] &= self._failure != ""
         out: dict[str, np.ndarray] = {}
-        for k, v in self._info.items():
-            out[k] = v.copy()
-            out[f"_{k}"] = rows.copy() if k != "failure" else rows & (v != "")
+        for i, (k, v) in enumerate(info.items()):
+            out[k] = v
+            out[f"_{k}"] = masks[i]
         return out
 
     def step(
@@ -314,6 +309,7 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
         if not self._built:
             raise RuntimeError("call reset() before step()")
+        from rl.vector_kernels import gains_from_actions
         from stewart_pin import sim_kernels as K
         from stewart_pin.simulator import END_STOP_FAILURE_M
 
@@ -321,30 +317,33 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (n, 18):
             raise ValueError(f"actions must have shape ({n}, 18), got {a.shape}")
-        if not np.all(np.isfinite(a)):
+        gains = self._gain_rows
+        worst = gains_from_actions(a, self._gain_low, self._gain_span, gains)
+        if worst == np.inf:
             raise ValueError("actions must be finite")
-        worst = float(np.max(np.abs(a)))
         if worst > 1.0 + 1e-6:
             raise ValueError(f"action components must lie in [-1, 1]; max |a| = {worst:.6g}")
-        a = np.clip(a, -1.0, 1.0)
-        gains = self._gain_low + (a + 1.0) / 2.0 * self._gain_span
 
         rewards = np.zeros(n)
-        terminated, truncated = self._ended[:, 0].copy(), self._ended[:, 1].copy()
-        resetting = self._autoreset.copy()
-        finished = self._ended.any(axis=1) & ~resetting  # DISABLED mode: stays finished
-        stepping = ~(resetting | finished)
-        if resetting.any():
-            for j in np.flatnonzero(resetting).tolist():
-                obs, info = self.envs[j].reset()
-                self._obs[j] = obs
-                self._load_plant(j)
-                self._set_info(j, info)
-            terminated[resetting] = truncated[resetting] = False
-            self._ended[resetting] = False
-            self._elapsed[resetting] = 0
-        for k in REWARD_TERMS:
-            self._info[f"reward/{k}"][finished] = 0.0
+        if not (self._autoreset.any() or self._ended.any()):  # every plant steps
+            terminated, truncated = np.zeros(n, bool), np.zeros(n, bool)
+            stepping = self._all
+        else:
+            terminated, truncated = self._ended[:, 0].copy(), self._ended[:, 1].copy()
+            resetting = self._autoreset.copy()
+            finished = self._ended.any(axis=1) & ~resetting  # DISABLED mode: stays finished
+            stepping = ~(resetting | finished)
+            if resetting.any():
+                for j in np.flatnonzero(resetting).tolist():
+                    obs, info = self.envs[j].reset()
+                    self._obs[j] = obs
+                    self._load_plant(j)
+                    self._set_info(j, info)
+                terminated[resetting] = truncated[resetting] = False
+                self._ended[resetting] = False
+                self._elapsed[resetting] = 0
+            if finished.any():
+                self._terms[:, finished] = 0.0
         failure: dict[int, str] = {}
         if stepping.any():
             self._gains[stepping] = gains[stepping].reshape(-1, 3, 6)
@@ -403,13 +402,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
                     )
                     active[j] = False
             self._finish_step(stepping, active, failure, gains, rewards, terminated, truncated)
-        self._autoreset = (terminated | truncated) & (
-            self.autoreset_mode == AutoresetMode.NEXT_STEP
-        )
-        self._ended = np.stack([terminated, truncated], axis=1)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-            self._ended[:] = False
-        return self._obs.copy(), rewards, terminated, truncated, self._infos(np.ones(n, bool))
+            self._autoreset = terminated | truncated  # (self._ended stays all False)
+        else:
+            self._ended = np.stack([terminated, truncated], axis=1)
+        return self._obs.copy(), rewards, terminated, truncated, self._infos(self._all)
 
     def _fused_step(self, active: np.ndarray, failure: dict[int, str]) -> None:
         """Every active plant through one agent step in one compiled call
@@ -459,9 +456,12 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         )
         # as the single simulator: a plant whose state went non-finite stays at the step's
         # start (its last finite observation), the others at the blocks they completed
+        bad = active & (self._status != SK.STATUS_OK)
+        if not bad.any():
+            self._blocks[active] += self._done[active] // self._substeps
+            return
         moved = active & (self._status != SK.STATUS_NON_FINITE)
         self._blocks[moved] += self._done[moved] // self._substeps
-        bad = active & (self._status != SK.STATUS_OK)
         for j in np.flatnonzero(bad).tolist():
             code = int(self._status[j])
             if code == SK.STATUS_NON_FINITE:
@@ -493,82 +493,61 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         terminated: np.ndarray,
         truncated: np.ndarray,
     ) -> None:
-        """Outputs, observations, rewards and flags of the plants that stepped."""
+        """Outputs, observations, rewards and flags of the plants that stepped
+        (:func:`rl.vector_kernels.finish_rows` for those that did not fail)."""
+        from rl.vector_kernels import finish_rows
+
         t = self._blocks * self._block_s
-        ids = np.flatnonzero(ok)
-        rows = slice(None) if len(ids) == self.num_envs else ids  # views when all stepped
-        k = np.rint(t[rows] / self._cfg.pid_period_s).astype(np.int64)
-        beyond = k >= self._ref_rows[rows]
-        ref = self._refs[ids, np.where(beyond, 0, k)]
-        for i in np.flatnonzero(beyond).tolist():  # past the tabulated reference: evaluate it
-            ref[i] = self.envs[ids[i]].trajectory.delta_l(t[ids[i]])
-        dl = self._dl[rows]
-        err = ref - dl
-        current, integral = self._pids[rows, 3], self._pids[rows, 4]
-        out = (dl < self._stroke_lo[rows]) | (dl > self._stroke_hi[rows])
-        done = out.any(axis=1)
-        terms = self._reward_terms(err, done, rows)
-        raw = np.concatenate([dl, err, integral, current], axis=1)
-        raw = (raw - self._obs_offset[rows]) / self._obs_scale[rows]
-        self._obs[rows] = np.clip(raw, -self._clip, self._clip).astype(np.float32)
-        info = self._info
-        info["t_s"][rows] = t[rows]
-        info["delta_l_m"][rows] = dl
-        info["reference_delta_l_m"][rows] = ref
-        info["error_m"][rows] = err
-        info["current_ma"][rows] = current
-        info["failure"][stepping] = ""
-        for name, value in terms.items():
-            info[f"reward/{name}"][rows] = value
-        rewards[rows] = terms["position"] + terms["max_error"] + terms["coupling"]
-        rewards[rows] += terms["over_travel"]
-        terminated[rows] = done
-        truncated[rows] = ~done & (t[rows] >= self._duration_s[rows] - 1e-9)
-        for i in np.flatnonzero(done).tolist():
-            j = ids[i]
-            lo, hi = self.envs[j].stroke_limits_m
-            info["failure"][j] = (
-                f"stroke limit [{lo}, {hi}] m left at t = {t[j]:.2f} s: "
-                + ", ".join(
-                    f"cylinder {c + 1} at {d * 1e3:.3f} mm"
-                    for c, d in enumerate(dl[i])
-                    if out[i, c]
-                )
-            )
-        for j, why in failure.items():  # the last valid observation, the failure penalty
-            for name in REWARD_TERMS:
-                info[f"reward/{name}"][j] = 0.0
-            info["reward/over_travel"][j] = -self._k_t[j, 0]
-            info["t_s"][j] = t[j]
-            info["failure"][j] = why
-            rewards[j] = -self._k_t[j, 0]
-            terminated[j], truncated[j] = True, False
-        info["kp"][stepping], info["ki"][stepping], info["kd"][stepping] = (
-            gains[stepping, 0:6],
-            gains[stepping, 6:12],
-            gains[stepping, 12:18],
+        args = (
+            self._blocks,
+            self._block_s,
+            self._cfg.pid_period_s,
+            self._refs,
+            self._ref_rows,
+            self._dl,
+            self._pids,
+            self._task,
+            self._clip,
+            self._obs,
+            rewards,
+            terminated,
+            truncated,
+            self._out,
+            self._beyond,
+            self._t,
+            self._signals,
+            self._terms,
         )
-        self._elapsed[stepping] += 1
+        beyond, n_done = finish_rows(ok, self._none, *args)
+        if beyond:  # past the tabulated reference: evaluate the trajectory there
+            given = self._beyond.copy()
+            for j in np.flatnonzero(given).tolist():
+                self._signals[1, j] = self.envs[j].trajectory.delta_l(t[j])
+            _, more = finish_rows(given, given, *args)
+            n_done += more
+        self._failure[stepping] = ""
+        if n_done:
+            for j in np.flatnonzero(ok & terminated).tolist():
+                lo, hi = self.envs[j].stroke_limits_m
+                self._failure[j] = (
+                    f"stroke limit [{lo}, {hi}] m left at t = {t[j]:.2f} s: "
+                    + ", ".join(
+                        f"cylinder {c + 1} at {d * 1e3:.3f} mm"
+                        for c, d in enumerate(self._dl[j])
+                        if self._out[j, c]
+                    )
+                )
+        for j, why in failure.items():  # the last valid observation, the failure penalty
+            self._terms[:, j] = 0.0
+            self._terms[REWARD_TERMS.index("over_travel"), j] = -self._k_t[j]
+            self._t[j] = t[j]
+            self._failure[j] = why
+            rewards[j] = -self._k_t[j]
+            terminated[j], truncated[j] = True, False
+        if stepping.all():
+            self._kgain[:] = gains.reshape(-1, 3, 6).transpose(1, 0, 2)
+        else:
+            self._kgain[:, stepping] = gains[stepping].reshape(-1, 3, 6).transpose(1, 0, 2)
+        self._elapsed[stepping] += 1  # (a failed plant, too)
         if self.max_episode_steps is not None:
             truncated |= stepping & (self._elapsed >= self.max_episode_steps)
-
-    def _reward_terms(
-        self, err: np.ndarray, done: np.ndarray | np.bool_, rows: slice | np.ndarray
-    ) -> dict[str, np.ndarray]:
-        """:func:`rl.env.reward_terms` for many plants (each with its own RewardConfig)."""
-        r = {k: v[rows] for k, v in self._r.items()}
-        e = err * self._w[rows]
-        e2 = e**2
-        coupling = np.abs(e[:, _PAIRS[0]] * e[:, _PAIRS[1]])
-        position = np.where(e2 <= r["e_threshold_m2"], r["k_e_below"], r["k_e_above"]) * (
-            r["e_threshold_m2"] - e2
-        )
-        cp = np.where(coupling <= r["cp_threshold_m2"], r["k_cp_below"], r["k_cp_above"]) * (
-            r["cp_threshold_m2"] - coupling
-        )
-        return {
-            "position": position.sum(axis=1),
-            "max_error": -r["k_emax"][:, 0] * e2.max(axis=1),
-            "coupling": cp.sum(axis=1),
-            "over_travel": -r["k_t"][:, 0] * done,
-        }

@@ -153,3 +153,78 @@ def test_pinocchio_leg_refresh_path_equals_single_envs():
     for a in actions:
         obs.append(venv.step(a)[0])
     np.testing.assert_allclose(np.stack(obs), np.stack(obs_s), rtol=1e-12, atol=1e-12)
+
+
+def _assert_infos_equal(vinfo, sinfos):
+    for j, sinfo in enumerate(sinfos):
+        for key, value in sinfo.items():
+            assert vinfo[f"_{key}"][j], key
+            if key == "failure":
+                continue
+            # 1e-12 of the array's scale (a current of 40 mA is 1e4 A/m times an error)
+            atol = 1e-12 * max(1.0, float(np.max(np.abs(value))))
+            np.testing.assert_allclose(vinfo[key][j], value, rtol=1e-12, atol=atol, err_msg=key)
+        assert vinfo["failure"][j] == sinfo.get("failure", "")
+        assert vinfo["_failure"][j] == ("failure" in sinfo)
+
+
+def test_infos_equal_single_envs_with_mixed_controllers():
+    """Plants under different controllers (PID with feedforward, with load feedforward,
+    plain PID on a narrow stroke that terminates) in one batch: every info array (reward
+    terms, time, signals, gains, the failure text) equals the single envs' infos, step
+    by step, across the terminated plant's autoreset."""
+    plants = [
+        {"case": 2, "agent_start_s": 5.0, "controller": "pid+ff"},
+        {"case": 1, "agent_start_s": 4.0, "controller": "pid+ff+load"},
+        {
+            "case": 2,
+            "agent_start_s": 5.0,
+            "stroke_limits_m": (0.0, 0.16),
+            "stroke_tolerance_m": 0.0,
+        },
+    ]
+    seeds = [5, 6, 7]
+    rng = np.random.default_rng(2)
+    actions = rng.uniform(-1, 1, (40, len(plants), 18)).astype(np.float32)
+    singles = [gym.make(ENV_ID, max_episode_steps=MAX_STEPS, **kw) for kw in plants]
+    venv = StewartPIDVectorEnv(len(plants), max_episode_steps=MAX_STEPS, env_kwargs=plants)
+    _, vinfo = venv.reset(seed=seeds)
+    _assert_infos_equal(vinfo, [e.reset(seed=s)[1] for e, s in zip(singles, seeds, strict=True)])
+    pending = [False] * len(plants)
+    failures = 0
+    for a in actions:
+        obs, reward, _, _, vinfo = venv.step(a)
+        sinfos = []
+        for j, e in enumerate(singles):
+            if pending[j]:
+                o, info = e.reset()
+                r, pending[j] = 0.0, False
+            else:
+                o, r, te, tr, info = e.step(a[j])
+                pending[j] = te or tr
+                failures += "failure" in info
+            np.testing.assert_allclose(obs[j], o, rtol=1e-12, atol=1e-12)
+            assert reward[j] == pytest.approx(r, rel=1e-12, abs=1e-9)
+            sinfos.append(info)
+        _assert_infos_equal(vinfo, sinfos)
+    assert failures >= 1  # the narrow stroke's termination was compared too
+
+
+def test_a_time_past_the_reference_table_evaluates_the_trajectory():
+    """A plant whose time is past its tabulated reference (forced here by hiding its
+    table) gets the trajectory's ΔL evaluated at that time: the same step as from the
+    table, the other plants untouched."""
+    kw = {"case": 1, "agent_start_s": 5.0}
+    zero = np.zeros((3, 18), np.float32)
+    tabled, hidden = StewartPIDVectorEnv(3, **kw), StewartPIDVectorEnv(3, **kw)
+    tabled.reset(seed=0)
+    hidden.reset(seed=0)
+    hidden._ref_rows[1] = 0
+    for _ in range(3):
+        a = tabled.step(zero)
+        b = hidden.step(zero)
+        np.testing.assert_allclose(b[0], a[0], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(b[1], a[1], rtol=1e-12, atol=1e-9)
+        ref_a, ref_b = a[4]["reference_delta_l_m"], b[4]["reference_delta_l_m"]
+        np.testing.assert_array_equal(ref_b[[0, 2]], ref_a[[0, 2]])
+        np.testing.assert_allclose(ref_b[1], ref_a[1], rtol=0, atol=1e-12)
