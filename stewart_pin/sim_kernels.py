@@ -352,7 +352,7 @@ def rhs(state, current, m_extra, h_extra, use_platform, pk, base, plat, leg0, pl
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sample_controller(
     state, pid, gains, ref, block, pid_every, period, tau, limit, mode, ff_table, ck, dl
 ):
@@ -361,7 +361,8 @@ def sample_controller(
     ``dl`` (6,) the measured piston displacements of ``state`` (m, :func:`legs_into`); the
     other arguments are :func:`advance`'s.  Updates ``pid`` (7, 6) in place: its row 3
     holds the new current (mA).  Nothing allocated: the batched kernels call it once per
-    plant and PID sample (:mod:`stewart_pin.batch_kernels`).
+    plant and PID sample (:mod:`stewart_pin.batch_kernels`).  Inlined (numba IR), so
+    that :func:`advance` compiles to the code it had with this block written in place.
     """
     row_ref = block // pid_every
     for i in range(6):
