@@ -12,7 +12,10 @@ air is isothermal (the default), else
 step in a loop over plants).  With ``leg_dynamics="pinocchio"`` (a
 :class:`~stewart_pin.simulator.SimulatorConfig` clock the batch shares) the legs'
 dynamics are refreshed by Pinocchio from Python, one call per plant and mechanics period,
-between calls of :func:`stewart_pin.sim_kernels.advance_many`, as the single env does then. Observations, rewards, terminations and truncations equal those of N single envs
+between calls of :func:`stewart_pin.sim_kernels.advance_many`, as the single env does then.
+The step's outputs (references, errors, observations, reward terms, flags, info arrays)
+come from one compiled loop over the plants (:func:`rl.vector_kernels.finish_rows`).
+Observations, rewards, terminations, truncations and infos equal those of N single envs
 to 1e-12 (``tests/test_rl_vector_env.py``).
 
 Plants in one batch may differ in trajectory (``case``, ``trajectory``, ``duration_s``,
@@ -25,7 +28,9 @@ vectorization_mode="vector_entry_point")`` (and the ``StewartPID-Case*-v0`` ids)
 Autoreset: ``AutoresetMode.NEXT_STEP`` (Gymnasium's default: the step after a sub-env's
 episode ended resets it and ignores its action) or ``AutoresetMode.DISABLED`` (a finished
 plant stays finished, reward 0, same flags, until ``reset(options={"reset_mask": m})``).
-``infos`` is a dict of arrays with the single env's keys and Gymnasium's ``_key`` masks.
+``infos`` is a dict of arrays with the single env's keys and Gymnasium's ``_key`` masks
+(the numeric ones views of one fresh copy per step: a step never changes what an earlier
+step returned).
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ After the plants' compiled step, every plant that stepped needs its reference, e
 observation, reward terms and flags: a few dozen small array operations per step in
 NumPy (~20 µs per plant and step here, a fifth of the batch's step).  :func:`finish_rows`
 does them in one compiled loop over plants with the arithmetic of :func:`rl.env.reward_terms`
-and :meth:`rl.env.StewartPIDEnv._observation` (held to the single env to 1e-12 in
+and of the single env's observation (held to the single env to 1e-12 in
 ``tests/test_rl_vector_env.py``).
 
 Per-plant constants of the task come packed in one row per plant (:func:`pack_task`).
@@ -123,7 +123,7 @@ def finish_rows(
             over_travel,
         )
         rewards[j] = position + max_error + coupling + over_travel
-        # rl.env.StewartPIDEnv._observation
+        # the single env's observation (StewartPIDEnv._observation)
         for c in range(24):
             i = c % 6
             raw = (

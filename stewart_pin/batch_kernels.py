@@ -7,14 +7,20 @@ at once in loops the compiler vectorises (AVX2 here: 4 plants per instruction): 
 arithmetic as :func:`stewart_pin.sim_kernels.rhs_into`, written without calls (the
 exponential as :func:`vexp`, a polynomial with exact range reduction; numba's
 ``error_model="numpy"``, so that a division carries no zero check) and with selects in
-place of branches.  The controllers are sampled plant by plant by the scalar kernel
-(:func:`stewart_pin.sim_kernels.advance` with no substeps) and the legs' dynamics refreshed
-by :func:`stewart_pin.leg_kernels.leg_dynamics_into`, as in the scalar path.
+place of branches.  The controllers are sampled plant by plant, with nothing allocated,
+by :func:`stewart_pin.sim_kernels.sample_controller` (the code
+:func:`stewart_pin.sim_kernels.advance` inlines) from the legs' lengths computed once per
+substep for the end-stop bookkeeping (the pose does not change between a substep's end
+and the next block's start, so those lengths are also the next block's, for its
+controller and its end-stop refinement); the legs' dynamics are refreshed by
+:func:`stewart_pin.leg_kernels.leg_dynamics_into`, as in the scalar path.
 
 Measured (``tests/test_batch_kernels.py`` for the equality; ``benchmarks/bench_rl.py``
 for the speed): 2.2–2.4× less CPU time per plant and right-hand side than the scalar
-kernel with 16 plants; the vector env ×1.8–2.7 per core over the single env (median ×2.2,
-five runs on a loaded machine).
+kernel with 16 plants; a whole agent step 125 µs per plant against 171 µs with the
+controller sampled through ``advance`` (the previous version, same process, interleaved),
+of which the 80 right-hand-side evaluations are ~108 µs; the vector env ×3.0–4.1 per core
+over the single env (median ×3.8, six runs on a loaded machine).
 
 The results equal the scalar path's to round-off (``vexp`` differs from libm's ``exp``
 by an ulp or two): ``tests/test_batch_kernels.py`` holds the right-hand side to the
