@@ -17,9 +17,10 @@ controller and its end-stop refinement); the legs' dynamics are refreshed by
 
 Measured (``tests/test_batch_kernels.py`` for the equality; ``benchmarks/bench_rl.py``
 for the speed): 2.2–2.4× less CPU time per plant and right-hand side than the scalar
-kernel with 16 plants; a whole agent step 125 µs per plant against 171 µs with the
-controller sampled through ``advance`` (the previous version, same process, interleaved),
-of which the 80 right-hand-side evaluations are ~108 µs; the vector env ×3.0–4.1 per core
+kernel with 16 plants; a whole agent step 125–131 µs per plant against 171–172 µs with
+the controller sampled through ``advance`` (the previous version, same process,
+interleaved: ``benchmarks/bench_vector_step.py``), of which the 80 right-hand-side
+evaluations are 90–108 µs; the vector env ×3.0–4.1 per core
 over the single env (median ×3.8, six runs on a loaded machine).
 
 The results equal the scalar path's to round-off (``vexp`` differs from libm's ``exp``
