@@ -228,3 +228,23 @@ def test_a_time_past_the_reference_table_evaluates_the_trajectory():
         ref_a, ref_b = a[4]["reference_delta_l_m"], b[4]["reference_delta_l_m"]
         np.testing.assert_array_equal(ref_b[[0, 2]], ref_a[[0, 2]])
         np.testing.assert_allclose(ref_b[1], ref_a[1], rtol=0, atol=1e-12)
+
+
+def test_scalar_batch_path_equals_single_envs():
+    """Plants with polytropic air (n = 1.4) take the scalar batch (no SIMD path); the
+    step's outputs, computed by the same compiled loop, equal the single envs' too."""
+    air = ActuatorParams(air_polytropic_index=1.4)
+    kw = {"case": 2, "agent_start_s": 5.0, "simulator_kwargs": {"actuator": air}}
+    actions = np.random.default_rng(9).uniform(-1, 1, (6, 2, 18)).astype(np.float32)
+    singles = [gym.make(ENV_ID, **kw) for _ in range(2)]
+    venv = StewartPIDVectorEnv(2, **kw)
+    obs, vinfo = venv.reset(seed=[1, 2])
+    assert venv._fused and not venv._simd
+    sinfos = [e.reset(seed=s)[1] for e, s in zip(singles, (1, 2), strict=True)]
+    _assert_infos_equal(vinfo, sinfos)
+    for a in actions:
+        obs, reward, _, _, vinfo = venv.step(a)
+        steps = [e.step(a[j]) for j, e in enumerate(singles)]
+        np.testing.assert_allclose(obs, np.stack([s[0] for s in steps]), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(reward, [s[1] for s in steps], rtol=1e-12, atol=1e-9)
+        _assert_infos_equal(vinfo, [s[4] for s in steps])
