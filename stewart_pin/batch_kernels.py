@@ -7,14 +7,21 @@ at once in loops the compiler vectorises (AVX2 here: 4 plants per instruction): 
 arithmetic as :func:`stewart_pin.sim_kernels.rhs_into`, written without calls (the
 exponential as :func:`vexp`, a polynomial with exact range reduction; numba's
 ``error_model="numpy"``, so that a division carries no zero check) and with selects in
-place of branches.  The controllers are sampled plant by plant by the scalar kernel
-(:func:`stewart_pin.sim_kernels.advance` with no substeps) and the legs' dynamics refreshed
-by :func:`stewart_pin.leg_kernels.leg_dynamics_into`, as in the scalar path.
+place of branches.  The controllers are sampled plant by plant, with nothing allocated,
+by :func:`stewart_pin.sim_kernels.sample_controller` (the code
+:func:`stewart_pin.sim_kernels.advance` inlines) from the legs' lengths computed once per
+substep for the end-stop bookkeeping (the pose does not change between a substep's end
+and the next block's start, so those lengths are also the next block's, for its
+controller and its end-stop refinement); the legs' dynamics are refreshed by
+:func:`stewart_pin.leg_kernels.leg_dynamics_into`, as in the scalar path.
 
 Measured (``tests/test_batch_kernels.py`` for the equality; ``benchmarks/bench_rl.py``
 for the speed): 2.2–2.4× less CPU time per plant and right-hand side than the scalar
-kernel with 16 plants; the vector env ×1.8–2.7 per core over the single env (median ×2.2,
-five runs on a loaded machine).
+kernel with 16 plants; a whole agent step 125–131 µs per plant against 171–172 µs with
+the controller sampled through ``advance`` (the previous version, same process,
+interleaved: ``benchmarks/bench_vector_step.py``), of which the 80 right-hand-side
+evaluations are 90–108 µs; the vector env ×3.0–4.1 per core
+over the single env (median ×3.8, six runs on a loaded machine).
 
 The results equal the scalar path's to round-off (``vexp`` differs from libm's ``exp``
 by an ulp or two): ``tests/test_batch_kernels.py`` holds the right-hand side to the
@@ -32,7 +39,7 @@ from numba import njit
 
 from stewart_pin import hydraulics as H
 from stewart_pin.leg_kernels import leg_dynamics_into
-from stewart_pin.sim_kernels import GRAVITY, N_STATE, advance, legs_into
+from stewart_pin.sim_kernels import GRAVITY, N_STATE, legs_into, sample_controller
 from stewart_pin.step_kernels import (  # the statuses of advance_many_refreshed
     STATUS_END_STOP,
     STATUS_NON_FINITE,
@@ -597,9 +604,7 @@ def advance_many_batched(
     live = np.zeros(npad, np.bool_)
     fine = np.zeros(npad, np.bool_)
     lanes = np.zeros(npad, np.bool_)
-    dls = np.empty(6)
-    no_states = np.empty((0, N_STATE))
-    no_currents = np.empty((0, 6))
+    dlb = np.empty((n, 6))  # ΔL of each plant's current pose (m)
     for jp in range(npad):
         j = jp if jp < n else 0
         live[jp] = jp < n and active[j]
@@ -608,6 +613,9 @@ def advance_many_batched(
             done[j] = 0
         for a in range(N_STATE):
             x[a, jp] = states[j, a]
+    for j in range(n):
+        if live[j]:
+            legs_into(states[j], base[j], plat[j], leg0[j], dlb[j])
     for b in range(n_blocks):
         any_fine = False
         for j in range(n):
@@ -634,44 +642,29 @@ def advance_many_batched(
                     gc[(GHE + a) * NL + jj] = h_extra[j, a]
                     for c in range(6):
                         gc[(GME + 6 * a + c) * NL + jj] = m_extra[j, a, c]
-            # the controller, sampled by the scalar kernel (no substeps)
-            advance(
-                states[j],
-                pids[j],
-                gains[j],
-                refs[j],
-                block,
-                1,
-                pid_every,
-                0,
-                dt,
-                period,
-                tau,
-                limit,
-                modes[j],
-                ff_tables[j],
-                cks[j],
-                m_extra[j],
-                h_extra[j],
-                pk[j],
-                base[j],
-                plat[j],
-                leg0[j],
-                pp[j],
-                1,
-                no_states,
-                no_currents,
-                diag[j],
-                refine,
-                near_m,
-            )
+            # the controller, from the legs' lengths at the block's start (dlb)
+            if block % pid_every == 0:
+                sample_controller(
+                    states[j],
+                    pids[j],
+                    gains[j],
+                    refs[j],
+                    block,
+                    pid_every,
+                    period,
+                    tau,
+                    limit,
+                    modes[j],
+                    ff_tables[j],
+                    cks[j],
+                    dlb[j],
+                )
             for i in range(6):
                 g[j // NL, (GC + i) * NL + j % NL] = pids[j, 3, i]
             fine[j] = False
             if refine > 1 and n_sub > 0:
-                legs_into(states[j], base[j], plat[j], leg0[j], dls)
                 for i in range(6):
-                    if dls[i] < near_m or dls[i] > pk[j, H.P_STROKE] - near_m:
+                    if dlb[j, i] < near_m or dlb[j, i] > pk[j, H.P_STROKE] - near_m:
                         fine[j] = True
                 any_fine = any_fine or fine[j]
         for s in range(n_sub):
@@ -697,9 +690,11 @@ def advance_many_batched(
                 done[j] += 1
                 for a in range(6):  # the pose is all legs_into reads
                     states[j, a] = x[a, j]
-                legs_into(states[j], base[j], plat[j], leg0[j], dls)
+                # ΔL after the substep: also the next block's (the pose does not change
+                # in between), for its controller and its end-stop refinement
+                legs_into(states[j], base[j], plat[j], leg0[j], dlb[j])
                 for i in range(6):
-                    pen = max(-dls[i], dls[i] - pk[j, H.P_STROKE])
+                    pen = max(-dlb[j, i], dlb[j, i] - pk[j, H.P_STROKE])
                     if pen > diag[j, 0]:
                         diag[j, 0] = pen
                         diag[j, 1] = i
