@@ -283,36 +283,78 @@ def flatten_cylinders(schedule: Schedule, cylinders: Sequence[int]) -> Schedule:
     return Schedule(schedule.cls, a)
 
 
-def mechanism(
-    env: StewartPIDEnv, pid_m: np.ndarray, schedule: Schedule, until_s: float, limiting: int
-) -> dict[str, float]:
-    """Whose gain changes cut the limiting cylinder's error: ablations of the schedule.
+def with_cylinders(schedule: Schedule, cylinders: Sequence[int], action: np.ndarray) -> Schedule:
+    """``schedule`` with the given cylinders' (0-based) gains replaced by those of the
+    normalised 18-action ``action`` in every piece."""
+    a = schedule.actions.copy()
+    for c in cylinders:
+        for g in range(3):
+            a[:, 6 * g + c] = action[6 * g + c]
+    return Schedule(schedule.cls, a)
 
-    ``own only``: only the limiting cylinder keeps its schedule, the others hold their
-    last piece's gains throughout; ``others only``: the reverse; ``none``: every cylinder
-    at its last piece's gains (a constant member of the class).
+
+def mechanism(
+    env: StewartPIDEnv, pid_m: np.ndarray, schedule: Schedule, cylinder: int
+) -> dict[str, float]:
+    """Whose gains cut ``cylinder``'s (0-based) error: its reduction (whole trajectory) under
+    ablations of the schedule.
+
+    ``own only``: only that cylinder keeps its schedule, the other five run the paper's
+    PID (the warm-up gains) throughout; ``others only``: the reverse. ``own schedule,
+    others constant`` / ``others' schedules, own constant``: the time variation of one side
+    removed (those cylinders hold their last piece's gains); ``all constant``: every
+    cylinder at its last piece's gains (the class's constant member).
     """
-    others = [c for c in range(6) if c != limiting]
+    others = [c for c in range(6) if c != cylinder]
+    kp, ki, kd = env.warmup_gains
+    pid = action_from_gains(kp, ki, kd, env.gain_box)
+    variants = {
+        "full schedule": schedule,
+        "own only (others PID)": with_cylinders(schedule, others, pid),
+        "others only (own PID)": with_cylinders(schedule, [cylinder], pid),
+    }
+    if schedule.cls.pieces > 1:
+        variants.update(
+            {
+                "own schedule, others constant": flatten_cylinders(schedule, others),
+                "others' schedules, own constant": flatten_cylinders(schedule, [cylinder]),
+                "all constant": flatten_cylinders(schedule, range(6)),
+            }
+        )
     out = {}
-    for name, flat in (
-        ("full schedule", []),
-        ("own only", others),
-        ("others only", [limiting]),
-        ("none (all at their last piece)", list(range(6))),
-    ):
-        err = window_max_abs_error_m(env, flatten_cylinders(schedule, flat), until_s)
-        out[name] = float(1.0 - err[limiting] / pid_m[limiting])
+    for name, sch in variants.items():
+        err = window_max_abs_error_m(env, sch, env.trajectory.duration_s)
+        out[name] = float(1.0 - err[cylinder] / pid_m[cylinder])
     return out
 
 
-def describe(schedule: Schedule, box: Any) -> list[str]:
-    """Markdown rows of a schedule's gains: one row per piece and gain."""
-    starts = ["agent start", *[f"{b:.2f} s" for b in schedule.cls.breaks_s]]
-    rows = []
-    for s, g in zip(starts, schedule.gains(box), strict=True):
-        for name, fmt in (("kp", "{:.0f}"), ("ki", "{:.0f}"), ("kd", "{:.0f}")):
-            rows.append(f"| {s} | {name} | " + " | ".join(fmt.format(v) for v in g[name]) + " |")
-    return rows
+def analyse(
+    env: StewartPIDEnv, pid_m: np.ndarray, schedule: Schedule, search_worst: float
+) -> dict[str, Any]:
+    """The optimum re-measured over the whole trajectory through ``rl.rollout.rollout``,
+    its limiting cylinder, peak times and the ablations of :func:`mechanism`."""
+    full_err, ro = full_rollout_max_abs_error_m(env, schedule)
+    full_red = 1.0 - full_err / pid_m
+    full_worst = worst_reduction(full_err, pid_m)
+    limiting = int(np.argmin(full_red))
+    return {
+        "worst_reduction": full_worst,
+        "reductions": full_red.tolist(),
+        "full_window_same": bool(abs(full_worst - search_worst) < 1e-12),
+        "meets_bar": bool(full_worst >= BAR),
+        "limiting_cylinder": limiting + 1,
+        "peak_t_s": peak_times_s(ro.recording, env.trajectory.motion_start_s).tolist(),
+        "mechanism": {
+            str(c + 1): mechanism(env, pid_m, schedule, c) for c in sorted({limiting, 4})
+        },
+        "schedule": schedule.to_dict(env.gain_box),
+    }
+
+
+def schedule_from_dict(d: dict[str, Any]) -> Schedule:
+    return Schedule(
+        ScheduleClass(d["class"], tuple(d["piece_starts_s"][1:])), np.asarray(d["actions"])
+    )
 
 
 def make_case_env(case: int, duration_s: float | None = None) -> StewartPIDEnv:
@@ -334,9 +376,16 @@ def run_case(
     progress: Callable[[str], object] | None = None,
     on_class: Callable[[dict[str, Any]], object] | None = None,
     popsize: int | None = None,
+    start: Schedule | None = None,
+    previous: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """All requested classes for one case; the JSON-ready result (``on_class(result)``
-    after each class, so a long run keeps what it has)."""
+    after each class, so a long run keeps what it has).
+
+    The first class starts from ``start`` (default: the shipped, validation-selected best
+    fixed gains of the case), each later one from the previous class's optimum. The
+    classes of ``previous`` (an earlier result of the same case) are kept unless re-run.
+    """
     env = env if env is not None else make_case_env(case)
     box, ms = env.gain_box, env.trajectory.motion_start_s
     pid_m = pid_baseline_max_abs_error_m(env, ms)
@@ -353,7 +402,8 @@ def run_case(
         a0 = action_from_gains(g["kp"], g["ki"], g["kd"], box)
     else:
         a0 = action_from_gains(box.kp[1], 0.0, 0.0, box)
-    current = Schedule(catalogue["constant"], a0)
+    current = Schedule(catalogue["constant"], a0) if start is None else start
+    start_name = f"start schedule ({current.cls.name})" if start else "best fixed gains"
     result: dict[str, Any] = {
         "case": case,
         "label": ORACLE,
@@ -361,36 +411,28 @@ def run_case(
         "pid_peak_t_s": peak_times_s(_pid_recording(env), ms).tolist(),
         "search_until_s": until_s,
         "seed": seed,
-        "classes": {},
+        "classes": dict((previous or {}).get("classes", {})),
     }
     for name, budget in zip(classes, budgets, strict=True):
         cls = catalogue[name]
         x0 = current.refine(cls)
         res = optimise(env, pid_m, cls, x0, until_s, budget, sigma0, seed, progress, popsize)
-        full_err, ro = full_rollout_max_abs_error_m(env, res.schedule)
-        full_red = 1.0 - full_err / pid_m
-        full_worst = worst_reduction(full_err, pid_m)
-        limiting = int(np.argmin(full_red))
-        t_peak = peak_times_s(ro.recording, ms)
         result["classes"][name] = {
             "parameters": cls.dim,
+            "search_until_s": until_s,
+            "start": start_name,
             "evaluations": res.evaluations,
             "cpu_s": round(res.cpu_s, 1),
             "search_worst_reduction": res.reduction,
             "search_reductions": res.reductions.tolist(),
-            "worst_reduction": full_worst,
-            "reductions": full_red.tolist(),
-            "full_window_same": bool(abs(full_worst - res.reduction) < 1e-12),
-            "meets_bar": bool(full_worst >= BAR),
-            "limiting_cylinder": limiting + 1,
-            "peak_t_s": t_peak.tolist(),
-            "mechanism": mechanism(env, pid_m, res.schedule, until_s, limiting),
-            "schedule": res.schedule.to_dict(box),
+            **analyse(env, pid_m, res.schedule, res.reduction),
             "history_best": np.maximum.accumulate(res.history).tolist()[
                 :: max(1, len(res.history) // 200)
             ],
         }
-        current = res.schedule
+        limiting = result["classes"][name]["limiting_cylinder"] - 1
+        full_worst = result["classes"][name]["worst_reduction"]
+        current, start_name = res.schedule, f"{name} optimum"
         if on_class is not None:
             on_class(result)
         if progress is not None:
@@ -450,15 +492,17 @@ def markdown(results: dict[str, Any]) -> str:
             )
     lines += [
         "",
-        "Mechanism: the limiting cylinder's reduction under ablations of the optimum "
-        "(own only: only that cylinder keeps its schedule, the others hold their last "
-        "piece; others only: the reverse; none: all at their last piece):",
+        "Mechanism: a cylinder's reduction (whole trajectory) under ablations of the optimum "
+        "(own only: only that cylinder keeps its optimised gains, the other five run the "
+        "paper's PID; others only: the reverse; '... constant': that side's gains held at "
+        "their last piece, i.e. its time variation removed):",
         "",
     ]
     for case in sorted(results, key=int):
         for name, c in results[case]["classes"].items():
-            m = ", ".join(f"{k} {100 * v:+.1f} %" for k, v in c["mechanism"].items())
-            lines.append(f"- case {case} {name} (cylinder {c['limiting_cylinder']}): {m}")
+            for cyl, mech in c["mechanism"].items():
+                m = ", ".join(f"{k} {100 * v:+.1f} %" for k, v in mech.items())
+                lines.append(f"- case {case} {name}, cylinder {cyl}: {m}")
     for case in sorted(results, key=int):
         r = results[case]
         name = max(r["classes"], key=lambda n: r["classes"][n]["worst_reduction"])
@@ -575,6 +619,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--sigma0", type=float, default=0.25)
     p.add_argument("--seed", type=int, default=1)
     p.add_argument(
+        "--start-from",
+        default=None,
+        help="start the first class from this class's optimum in --out's JSON (and keep "
+        "that file's other classes of the case)",
+    )
+    p.add_argument(
+        "--reanalyse",
+        action="store_true",
+        help="no search: re-measure the optima in --out's JSON for --case (whole-trajectory "
+        "rollouts, ablations) and rewrite the table and figure",
+    )
+    p.add_argument(
         "--out",
         type=Path,
         default=None,
@@ -601,21 +657,43 @@ def main(argv: Sequence[str] | None = None) -> int:
         atomic_write_text(path.with_suffix(".md"), markdown(allres))
         return allres
 
-    bar = tqdm(total=None, bar_format="{desc}", file=sys.stderr)
-    res = run_case(
-        args.case,
-        args.classes,
-        budgets,
-        until,
-        args.steps,
-        args.seed,
-        args.sigma0,
-        progress=bar.set_description_str,
-        on_class=save,
-    )
-    bar.close()
+    allres = json.loads(path.read_text()) if path is not None and path.exists() else {}
+    previous = allres.get(str(args.case))
+    if args.reanalyse:
+        if previous is None:
+            p.error(f"--reanalyse: no case {args.case} in {path}")
+        env = make_case_env(args.case)
+        pid_m = pid_baseline_max_abs_error_m(env, env.trajectory.motion_start_s)
+        for c in previous["classes"].values():
+            c.update(
+                analyse(env, pid_m, schedule_from_dict(c["schedule"]), c["search_worst_reduction"])
+            )
+        res = previous
+    else:
+        start = None
+        if args.start_from is not None:
+            if previous is None or args.start_from not in previous["classes"]:
+                p.error(f"--start-from: no class {args.start_from!r} of case {args.case} in {path}")
+            start = schedule_from_dict(previous["classes"][args.start_from]["schedule"])
+        bar = tqdm(total=None, bar_format="{desc}", file=sys.stderr)
+        res = run_case(
+            args.case,
+            args.classes,
+            budgets,
+            until,
+            args.steps,
+            args.seed,
+            args.sigma0,
+            progress=bar.set_description_str,
+            on_class=save,
+            start=start,
+            previous=previous,
+        )
+        bar.close()
     print(f"case {args.case}: {ORACLE}")
     for name, c in res["classes"].items():
+        if name not in args.classes and not args.reanalyse:
+            continue
         print(
             f"  {name:13s} ({c['parameters']} parameters, {c['evaluations']} evaluations, "
             f"{c['cpu_s']:.0f} CPU-s): worst {c['worst_reduction']:+.2%} "

@@ -69,7 +69,9 @@ def test_optimised_schedule_resimulates_to_the_reported_reduction():
         assert worst == pytest.approx(c["search_worst_reduction"], abs=1e-12)
         np.testing.assert_allclose(reds, c["reductions"], atol=1e-12)
         assert c["limiting_cylinder"] == int(np.argmin(reds)) + 1
-        assert c["mechanism"]["full schedule"] == pytest.approx(reds.min(), abs=1e-12)
+        mech = c["mechanism"][str(c["limiting_cylinder"])]
+        assert mech["full schedule"] == pytest.approx(reds.min(), abs=1e-12)
+        assert set(c["mechanism"]) >= {"5"}
         # each class starts from the previous optimum: never worse
         if start is not None:
             assert worst >= start - 1e-12
