@@ -25,6 +25,12 @@ steps after the motion start):
     [4 s, 5 s), then one piece per agent step for the first ``--steps`` steps after the
     motion start, then constant to the end (18 x (steps + 2) parameters): what a
     state-dependent agent can express where cylinder 5's spike is decided;
+``causal``
+    as ``motion-start`` but the first piece lasts to the end of the first agent step
+    after the motion start ([4 s, 5.02 s), then ``--steps`` single steps, then constant):
+    the agent's observation (displacements, errors, integrals, currents; no clock, no
+    reference) at 5.00 s is still the hold's, so a state-dependent policy cannot change its
+    gains at the motion start itself, only from the first step on which the error moves;
 ``rich``
     more pieces: the hold split at 4.5 s, the first 8 agent steps after the motion start,
     then pieces to 5.3 s, 6 s and 9 s, then constant (18 x 14 parameters).
@@ -93,6 +99,7 @@ def schedule_classes(motion_start_s: float, steps: int = 3) -> dict[str, Schedul
     return {
         "constant": ScheduleClass("constant", ()),
         "motion-start": ScheduleClass("motion-start", tuple(at(k) for k in range(steps + 1))),
+        "causal": ScheduleClass("causal", tuple(at(k) for k in range(1, steps + 2))),
         "rich": ScheduleClass("rich", tuple(round(b, 9) for b in rich)),
     }
 
@@ -222,11 +229,15 @@ def optimise(
     seed: int,
     progress: Callable[[str], object] | None = None,
     popsize: int | None = None,
+    fix_last_piece: bool = False,
 ) -> ClassResult:
     """Maximise the worst-cylinder reduction over ``cls`` by CMA-ES from ``x0``.
 
     Stops after ``budget`` evaluations (rounded up to a whole generation) or when CMA-ES
     converges. ``x0`` itself is evaluated first, so the result is never worse than it.
+    ``fix_last_piece``: search only the pieces before the last one, which keeps ``x0``'s
+    gains (the schedule's transient on top of fixed final gains; with a search window
+    that ends before the final gains' maxima, a cheap first stage).
     """
     import cma
 
@@ -234,8 +245,13 @@ def optimise(
     best: dict[str, Any] = {}
     history: list[float] = []
 
+    tail = x0.actions[-1:] if fix_last_piece else x0.actions[:0]
+    free = x0.actions[: len(x0.actions) - len(tail)]
+    if free.size == 0:
+        raise ValueError(f"{cls.name} has one piece: nothing to search with fix_last_piece")
+
     def f(x: np.ndarray) -> float:
-        sch = Schedule(cls, x)
+        sch = Schedule(cls, np.concatenate([np.reshape(x, (-1, 18)), tail]))
         err = window_max_abs_error_m(env, sch, until_s)
         red = worst_reduction(err, pid_m)
         history.append(red)
@@ -243,16 +259,16 @@ def optimise(
             best.update(red=red, sch=sch, reds=1.0 - err / pid_m)
         return -red if np.isfinite(red) else 10.0
 
-    f(x0.actions.ravel())
+    f(free.ravel())
     es = cma.CMAEvolutionStrategy(
-        x0.actions.ravel(),
+        free.ravel(),
         sigma0,
         {
             "bounds": [-1.0, 1.0],
             "seed": seed,
             "maxfevals": budget,
             "verbose": -9,
-            "CMA_diagonal": cls.dim > 40,  # separable CMA learns faster where n is large
+            "CMA_diagonal": free.size > 40,  # separable CMA learns faster where n is large
             **({} if popsize is None else {"popsize": popsize}),
         },
     )
@@ -351,6 +367,37 @@ def analyse(
     }
 
 
+def robustness(
+    env: StewartPIDEnv,
+    pid_m: np.ndarray,
+    schedule: Schedule,
+    sigmas: Sequence[float] = (0.02, 0.05, 0.1, 0.2),
+    n: int = 12,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """How precisely must a policy hit the schedule's transient? Per sigma, the worst-cylinder
+    reductions (whole trajectory) of ``n`` copies whose pieces before the last are perturbed
+    by N(0, sigma^2) in the normalised action coordinates (1 = half the box), clipped to
+    the box, and the fraction of them that meets the bar."""
+    rng = np.random.default_rng(seed)
+    out: dict[str, Any] = {}
+    for sigma in sigmas:
+        reds = []
+        for _ in range(n):
+            a = schedule.actions.copy()
+            a[:-1] += rng.normal(0.0, sigma, a[:-1].shape)
+            err = window_max_abs_error_m(env, Schedule(schedule.cls, a), env.trajectory.duration_s)
+            reds.append(worst_reduction(err, pid_m))
+        r = np.array(reds)
+        out[str(sigma)] = {
+            "median": float(np.median(r)),
+            "min": float(r.min()),
+            "max": float(r.max()),
+            "meets_bar": float(np.mean(r >= BAR)),
+        }
+    return out
+
+
 def schedule_from_dict(d: dict[str, Any]) -> Schedule:
     return Schedule(
         ScheduleClass(d["class"], tuple(d["piece_starts_s"][1:])), np.asarray(d["actions"])
@@ -378,6 +425,7 @@ def run_case(
     popsize: int | None = None,
     start: Schedule | None = None,
     previous: dict[str, Any] | None = None,
+    fix_last_piece: bool = False,
 ) -> dict[str, Any]:
     """All requested classes for one case; the JSON-ready result (``on_class(result)``
     after each class, so a long run keeps what it has).
@@ -416,11 +464,14 @@ def run_case(
     for name, budget in zip(classes, budgets, strict=True):
         cls = catalogue[name]
         x0 = current.refine(cls)
-        res = optimise(env, pid_m, cls, x0, until_s, budget, sigma0, seed, progress, popsize)
+        res = optimise(
+            env, pid_m, cls, x0, until_s, budget, sigma0, seed, progress, popsize, fix_last_piece
+        )
         result["classes"][name] = {
             "parameters": cls.dim,
             "search_until_s": until_s,
             "start": start_name,
+            "fixed_last_piece": fix_last_piece,
             "evaluations": res.evaluations,
             "cpu_s": round(res.cpu_s, 1),
             "search_worst_reduction": res.reduction,
@@ -486,7 +537,7 @@ def markdown(results: dict[str, Any]) -> str:
         r = results[case]
         for name, c in r["classes"].items():
             lines.append(
-                f"- case {case} {name}: window to {r['search_until_s']} s "
+                f"- case {case} {name}: window to {c.get('search_until_s', r['search_until_s'])} s "
                 f"{100 * c['search_worst_reduction']:.3f} %, whole trajectory "
                 f"{100 * c['worst_reduction']:.3f} % ({'same' if c['full_window_same'] else 'DIFFERENT'})"
             )
@@ -503,14 +554,36 @@ def markdown(results: dict[str, Any]) -> str:
             for cyl, mech in c["mechanism"].items():
                 m = ", ".join(f"{k} {100 * v:+.1f} %" for k, v in mech.items())
                 lines.append(f"- case {case} {name}, cylinder {cyl}: {m}")
-    for case in sorted(results, key=int):
-        r = results[case]
-        name = max(r["classes"], key=lambda n: r["classes"][n]["worst_reduction"])
-        c = r["classes"][name]
+    rob = [
+        (case, name, c["robustness"])
+        for case in sorted(results, key=int)
+        for name, c in results[case]["classes"].items()
+        if "robustness" in c
+    ]
+    if rob:
+        lines += [
+            "",
+            "Precision a policy needs: the optimum's pieces before the last perturbed by "
+            "N(0, sigma^2) in normalised action units (1 = half the box), whole-trajectory "
+            "worst-cylinder reduction, median [min, max] and the share meeting the bar:",
+            "",
+            "| case | class | sigma | median | min | max | meets bar |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for case, name, rb in rob:
+            for sigma, v in rb.items():
+                lines.append(
+                    f"| {case} | {name} | {sigma} | {100 * v['median']:.1f} | "
+                    f"{100 * v['min']:.1f} | {100 * v['max']:.1f} | {100 * v['meets_bar']:.0f} % |"
+                )
+    for case, name, c in (
+        (k, n, v) for k in sorted(results, key=int) for n, v in results[k]["classes"].items()
+    ):
         sch = c["schedule"]
         lines += [
             "",
-            f"## Case {case}: the best schedule found ({name}), gains per cylinder",
+            f"## Case {case}, class {name}: the optimum's gains per cylinder "
+            f"(worst {100 * c['worst_reduction']:.1f} %)",
             "",
             "| piece from | gain | cyl 1 | cyl 2 | cyl 3 | cyl 4 | cyl 5 | cyl 6 |",
             "|---|---|---|---|---|---|---|---|",
@@ -531,13 +604,19 @@ def plot(results: dict[str, Any], path: Path) -> None:
 
     from stewart_pin.outputs import atomic_savefig
 
-    cases = sorted(results, key=int)
-    fig, axes = plt.subplots(
-        4, len(cases), figsize=(6.5 * len(cases), 11), squeeze=False, sharex=True
-    )
-    for j, case in enumerate(cases):
+    # one column per case and class: the best one, and the causal one where it exists
+    columns = []
+    for case in sorted(results, key=int):
         r = results[case]
-        name = max(r["classes"], key=lambda n: r["classes"][n]["worst_reduction"])
+        best = max(r["classes"], key=lambda n: r["classes"][n]["worst_reduction"])
+        columns.append((case, best))
+        if "causal" in r["classes"] and best != "causal":
+            columns.append((case, "causal"))
+    fig, axes = plt.subplots(
+        4, len(columns), figsize=(5.5 * len(columns), 11), squeeze=False, sharex=True
+    )
+    for j, (case, name) in enumerate(columns):
+        r = results[case]
         c = r["classes"][name]
         env = make_case_env(int(case))
         cls = ScheduleClass(name, tuple(c["schedule"]["piece_starts_s"][1:]))
@@ -568,7 +647,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
             axes[0, j].axhline(s * 0.8e3 * pid5, color="0.6", lw=0.8, ls=":")
         axes[0, j].set_ylabel("cylinder 5 error (mm)")
         axes[0, j].set_title(
-            f"case {case}: ORACLE (optimised on the test trajectory)\nbest class {name}: worst "
+            f"case {case}: ORACLE (optimised on the test trajectory)\nclass {name}: worst "
             f"{100 * c['worst_reduction']:.1f} % (cyl {limiting + 1} limits)",
             fontsize=9,
         )
@@ -625,6 +704,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         "that file's other classes of the case)",
     )
     p.add_argument(
+        "--fix-last-piece",
+        action="store_true",
+        help="search only the pieces before the last, which keeps the start's gains",
+    )
+    p.add_argument(
+        "--start-gains",
+        default=None,
+        help="a best_fixed.json-style file (kp, ki, kd) to start from instead of the shipped "
+        "rl/policies/caseN/best_fixed.json",
+    )
+    p.add_argument(
+        "--robustness",
+        type=int,
+        default=12,
+        help="perturbed copies per sigma of each multi-piece optimum (0: skip)",
+    )
+    p.add_argument(
         "--reanalyse",
         action="store_true",
         help="no search: re-measure the optima in --out's JSON for --case (whole-trajectory "
@@ -671,6 +767,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         res = previous
     else:
         start = None
+        if args.start_gains is not None:
+            g = json.loads(Path(args.start_gains).read_text())
+            box = make_case_env(args.case).gain_box
+            start = Schedule(
+                ScheduleClass("constant", ()), action_from_gains(g["kp"], g["ki"], g["kd"], box)
+            )
         if args.start_from is not None:
             if previous is None or args.start_from not in previous["classes"]:
                 p.error(f"--start-from: no class {args.start_from!r} of case {args.case} in {path}")
@@ -688,8 +790,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             on_class=save,
             start=start,
             previous=previous,
+            fix_last_piece=args.fix_last_piece,
         )
         bar.close()
+    if args.robustness > 0:
+        env = make_case_env(args.case)
+        pid_m = pid_baseline_max_abs_error_m(env, env.trajectory.motion_start_s)
+        for name, c in res["classes"].items():
+            if (args.reanalyse or name in args.classes) and len(c["schedule"]["actions"]) > 1:
+                c["robustness"] = robustness(
+                    env, pid_m, schedule_from_dict(c["schedule"]), n=args.robustness
+                )
+        save(res)
     print(f"case {args.case}: {ORACLE}")
     for name, c in res["classes"].items():
         if name not in args.classes and not args.reanalyse:
