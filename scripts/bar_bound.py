@@ -32,8 +32,8 @@ steps after the motion start):
     reference) at 5.00 s is still the hold's, so a state-dependent policy cannot change its
     gains at the motion start itself, only from the first step on which the error moves;
 ``rich``
-    more pieces: the hold split at 4.5 s, the first 8 agent steps after the motion start,
-    then pieces to 5.3 s, 6 s and 9 s, then constant (18 x 14 parameters).
+    ``causal`` with more pieces: [4 s, 5.02 s), single agent steps to 5.16 s, then pieces
+    to 5.3 s, 6 s and 9 s, then constant (18 x 12 parameters).
 
 The objective is maximised with CMA-ES (the ``cma`` package, ``pip install
 stewart-pin[oracle]``; seeded; bounds = the box in the env's normalised action
@@ -95,7 +95,7 @@ def schedule_classes(motion_start_s: float, steps: int = 3) -> dict[str, Schedul
     def at(k: float) -> float:
         return round(motion_start_s + k * dt, 9)
 
-    rich = (motion_start_s - 0.5, *(at(k) for k in range(9)), at(15), at(50), at(200))
+    rich = (*(at(k) for k in range(1, 9)), at(15), at(50), at(200))
     return {
         "constant": ScheduleClass("constant", ()),
         "motion-start": ScheduleClass("motion-start", tuple(at(k) for k in range(steps + 1))),
@@ -299,6 +299,15 @@ def flatten_cylinders(schedule: Schedule, cylinders: Sequence[int]) -> Schedule:
     return Schedule(schedule.cls, a)
 
 
+def flatten_gains(schedule: Schedule, gains: Sequence[int]) -> Schedule:
+    """``schedule`` with the given gains (0 kp, 1 ki, 2 kd) of every cylinder held at their
+    last piece's."""
+    a = schedule.actions.copy()
+    for g in gains:
+        a[:, 6 * g : 6 * g + 6] = a[-1, 6 * g : 6 * g + 6]
+    return Schedule(schedule.cls, a)
+
+
 def with_cylinders(schedule: Schedule, cylinders: Sequence[int], action: np.ndarray) -> Schedule:
     """``schedule`` with the given cylinders' (0-based) gains replaced by those of the
     normalised 18-action ``action`` in every piece."""
@@ -335,6 +344,10 @@ def mechanism(
                 "own schedule, others constant": flatten_cylinders(schedule, others),
                 "others' schedules, own constant": flatten_cylinders(schedule, [cylinder]),
                 "all constant": flatten_cylinders(schedule, range(6)),
+                **{
+                    f"only {gain} varies": flatten_gains(schedule, [k for k in range(3) if k != g])
+                    for g, gain in enumerate(("kp", "ki", "kd"))
+                },
             }
         )
     out = {}
@@ -793,6 +806,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             fix_last_piece=args.fix_last_piece,
         )
         bar.close()
+        if previous is not None and args.start_from == args.classes[0]:
+            # a further leg of the same class's search: count every leg's evaluations
+            old, new = previous["classes"][args.start_from], res["classes"][args.start_from]
+            legs = old.get("legs") or [
+                {k: old.get(k) for k in ("evaluations", "cpu_s", "search_until_s")}
+            ]
+            legs.append({k: new.get(k) for k in ("evaluations", "cpu_s", "search_until_s")})
+            new["legs"] = legs
+            new["evaluations"] = sum(int(leg["evaluations"]) for leg in legs)
+            new["cpu_s"] = round(sum(float(leg["cpu_s"]) for leg in legs), 1)
+            save(res)
     if args.robustness > 0:
         env = make_case_env(args.case)
         pid_m = pid_baseline_max_abs_error_m(env, env.trajectory.motion_start_s)

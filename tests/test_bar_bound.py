@@ -23,6 +23,11 @@ from rl.selection import worst_reduction  # noqa: E402
 DURATION_S = 5.2  # the agent from 4 s, the motion from 5 s: cylinder 5's spike at 5.04 s
 
 
+@pytest.fixture(scope="module")
+def bb():
+    return _module()
+
+
 def _module():
     path = Path(__file__).resolve().parents[1] / "scripts" / "bar_bound.py"
     spec = importlib.util.spec_from_file_location("bar_bound", path)
@@ -32,9 +37,9 @@ def _module():
     return module
 
 
-def _resimulate(bb, case_result, name):
-    """The schedule of ``case_result``'s class ``name``, from its JSON, re-run by rollout()."""
-    env = bb.make_case_env(1, DURATION_S)
+def _resimulate(bb, env, case_result, name):
+    """The schedule of ``case_result``'s class ``name``, from its JSON, re-run by rollout()
+    on ``env`` (another env than the optimiser's)."""
     sch = case_result["classes"][name]["schedule"]
     cls = bb.ScheduleClass(name, tuple(sch["piece_starts_s"][1:]))
     schedule = bb.Schedule(cls, np.asarray(sch["actions"]))
@@ -50,9 +55,9 @@ def _resimulate(bb, case_result, name):
     return worst_reduction(err, pid), 1.0 - err / pid
 
 
-def test_optimised_schedule_resimulates_to_the_reported_reduction():
-    bb = _module()
+def test_optimised_schedule_resimulates_to_the_reported_reduction(bb):
     env = bb.make_case_env(1, DURATION_S)
+    fresh = bb.make_case_env(1, DURATION_S)
     res = bb.run_case(
         1, ["constant", "motion-start"], [4, 4], DURATION_S, 2, 0, 0.3, env=env, popsize=4
     )
@@ -64,7 +69,7 @@ def test_optimised_schedule_resimulates_to_the_reported_reduction():
         assert c["evaluations"] >= 5  # the start and one generation
         # search window = the whole (short) trajectory: the two computations must agree
         assert c["full_window_same"]
-        worst, reds = _resimulate(bb, res, name)
+        worst, reds = _resimulate(bb, fresh, res, name)
         assert worst == pytest.approx(c["worst_reduction"], abs=1e-12)
         assert worst == pytest.approx(c["search_worst_reduction"], abs=1e-12)
         np.testing.assert_allclose(reds, c["reductions"], atol=1e-12)
@@ -80,12 +85,11 @@ def test_optimised_schedule_resimulates_to_the_reported_reduction():
     assert "ORACLE" in md.splitlines()[0].upper() and "| 1 | motion-start | 72 |" in md
 
 
-def test_refined_schedule_is_the_same_schedule():
-    bb = _module()
+def test_refined_schedule_is_the_same_schedule(bb):
     env = bb.make_case_env(1, DURATION_S)
     classes = bb.schedule_classes(env.trajectory.motion_start_s, steps=3)
     rng = np.random.default_rng(0)
-    coarse = bb.Schedule(classes["motion-start"], rng.uniform(-1, 1, (5, 18)))
+    coarse = bb.Schedule(classes["causal"], rng.uniform(-1, 1, (5, 18)))
     fine = coarse.refine(classes["rich"])
     assert fine.actions.shape == (classes["rich"].pieces, 18)
     a = bb.window_max_abs_error_m(env, coarse, 5.2)
@@ -94,7 +98,9 @@ def test_refined_schedule_is_the_same_schedule():
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(b, env.simulator.recording().max_abs_error_m(5.0))
     with pytest.raises(ValueError, match="lacks the breaks"):
-        fine.refine(classes["motion-start"])
+        fine.refine(classes["causal"])
+    with pytest.raises(ValueError, match="lacks the breaks"):  # 5.00 s is not a causal break
+        bb.Schedule(classes["motion-start"], coarse.actions).refine(classes["rich"])
     # a search window that ends before a cylinder's maximum can only see less error
     full, _ = bb.full_rollout_max_abs_error_m(env, coarse)
     assert np.all(bb.window_max_abs_error_m(env, coarse, 5.1) <= full)
