@@ -31,6 +31,9 @@ steps after the motion start):
     the agent's observation (displacements, errors, integrals, currents; no clock, no
     reference) at 5.00 s is still the hold's, so a state-dependent policy cannot change its
     gains at the motion start itself, only from the first step on which the error moves;
+``causal-1``
+    ``causal`` with one single step: [4 s, 5.02 s), [5.02 s, 5.04 s), then constant (54
+    parameters): can one reaction step do it?
 ``rich``
     ``causal`` with more pieces: [4 s, 5.02 s), single agent steps to 5.16 s, then pieces
     to 5.3 s, 6 s and 9 s, then constant (18 x 12 parameters).
@@ -100,6 +103,7 @@ def schedule_classes(motion_start_s: float, steps: int = 3) -> dict[str, Schedul
         "constant": ScheduleClass("constant", ()),
         "motion-start": ScheduleClass("motion-start", tuple(at(k) for k in range(steps + 1))),
         "causal": ScheduleClass("causal", tuple(at(k) for k in range(1, steps + 2))),
+        "causal-1": ScheduleClass("causal-1", (at(1), at(2))),
         "rich": ScheduleClass("rich", tuple(round(b, 9) for b in rich)),
     }
 
