@@ -34,6 +34,9 @@ steps after the motion start):
 ``causal-1``
     ``causal`` with one single step: [4 s, 5.02 s), [5.02 s, 5.04 s), then constant (54
     parameters): can one reaction step do it?
+``causal-0``
+    hold gains and final gains only: [4 s, 5.02 s), then constant (36 parameters): the
+    switch from the one to the other at the first reaction step is the only transient;
 ``rich``
     ``causal`` with more pieces: [4 s, 5.02 s), single agent steps to 5.16 s, then pieces
     to 5.3 s, 6 s and 9 s, then constant (18 x 12 parameters).
@@ -104,6 +107,7 @@ def schedule_classes(motion_start_s: float, steps: int = 3) -> dict[str, Schedul
         "motion-start": ScheduleClass("motion-start", tuple(at(k) for k in range(steps + 1))),
         "causal": ScheduleClass("causal", tuple(at(k) for k in range(1, steps + 2))),
         "causal-1": ScheduleClass("causal-1", (at(1), at(2))),
+        "causal-0": ScheduleClass("causal-0", (at(1),)),
         "rich": ScheduleClass("rich", tuple(round(b, 9) for b in rich)),
     }
 
