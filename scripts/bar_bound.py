@@ -550,17 +550,24 @@ def markdown(results: dict[str, Any]) -> str:
             )
     lines += [
         "",
-        "Search window vs whole trajectory (the optimiser evaluated 4 s to "
-        "`search_until_s`; the value must be the same over the whole trajectory):",
+        "Search window vs whole trajectory (the optimiser evaluated 4 s to the window's "
+        "end; 'same': no cylinder's maximum lies after it; 'DIFFERENT': the final gains' "
+        "later maxima decide, the window was a proxy, and the table above reports the "
+        "whole-trajectory value):",
         "",
     ]
     for case in sorted(results, key=int):
         r = results[case]
         for name, c in r["classes"].items():
+            legs = c.get("legs") or [c]
             lines.append(
                 f"- case {case} {name}: window to {c.get('search_until_s', r['search_until_s'])} s "
                 f"{100 * c['search_worst_reduction']:.3f} %, whole trajectory "
-                f"{100 * c['worst_reduction']:.3f} % ({'same' if c['full_window_same'] else 'DIFFERENT'})"
+                f"{100 * c['worst_reduction']:.3f} % "
+                f"({'same' if c['full_window_same'] else 'DIFFERENT'}); started from the "
+                f"{c.get('start', '?')}, {'last piece fixed, ' if c.get('fixed_last_piece') else ''}"
+                f"{len(legs)} leg(s) of {', '.join(str(leg['evaluations']) for leg in legs)} "
+                "evaluations"
             )
     lines += [
         "",
@@ -625,14 +632,21 @@ def plot(results: dict[str, Any], path: Path) -> None:
 
     from stewart_pin.outputs import atomic_savefig
 
-    # one column per case and class: the best one, and the causal one where it exists
+    # one column per case and class: the best one (ties on the worst cylinder, which the
+    # final gains' late peaks decide, broken by cylinder 5), and the simplest causal one
     columns = []
     for case in sorted(results, key=int):
         r = results[case]
-        best = max(r["classes"], key=lambda n: r["classes"][n]["worst_reduction"])
+        best = max(
+            r["classes"],
+            key=lambda n: (
+                round(r["classes"][n]["worst_reduction"], 4),
+                r["classes"][n]["reductions"][4],
+            ),
+        )
         columns.append((case, best))
-        if "causal" in r["classes"] and best != "causal":
-            columns.append((case, "causal"))
+        if "causal-0" in r["classes"] and best != "causal-0":
+            columns.append((case, "causal-0"))
     fig, axes = plt.subplots(
         4, len(columns), figsize=(5.5 * len(columns), 11), squeeze=False, sharex=True
     )
