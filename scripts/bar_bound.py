@@ -74,6 +74,15 @@ from rl.rollout import pid_baseline_max_abs_error_m, rollout
 from rl.selection import worst_reduction
 
 BAR = 0.20
+FROM_S: float | None = None
+"""Start of the metric's window, s (None: the motion start, the bar's definition).
+``--from-s 4`` measures from the agent's start instead (the hold included)."""
+
+
+def from_s_of(env: StewartPIDEnv) -> float:
+    return env.trajectory.motion_start_s if FROM_S is None else FROM_S
+
+
 ORACLE = "ORACLE (optimised on the test trajectory; an upper-bound probe, not a controller)"
 
 
@@ -200,7 +209,7 @@ def window_max_abs_error_m(env: StewartPIDEnv, schedule: Schedule, until_s: floa
         dl = sim.delta_l_m
         if np.any((dl < lo - tol) | (dl > hi + tol)):
             return np.full(6, np.inf)
-    return recorded_max_abs_error_m(sim, env.trajectory.motion_start_s)
+    return recorded_max_abs_error_m(sim, from_s_of(env))
 
 
 def full_rollout_max_abs_error_m(env: StewartPIDEnv, schedule: Schedule) -> tuple[np.ndarray, Any]:
@@ -211,7 +220,7 @@ def full_rollout_max_abs_error_m(env: StewartPIDEnv, schedule: Schedule) -> tupl
         return schedule.act(env.simulator.t_s)
 
     ro = rollout(env, act)
-    err = np.full(6, np.inf) if ro.terminated else ro.max_abs_error_m(env.trajectory.motion_start_s)
+    err = np.full(6, np.inf) if ro.terminated else ro.max_abs_error_m(from_s_of(env))
     return err, ro
 
 
@@ -380,7 +389,7 @@ def analyse(
         "full_window_same": bool(abs(full_worst - search_worst) < 1e-12),
         "meets_bar": bool(full_worst >= BAR),
         "limiting_cylinder": limiting + 1,
-        "peak_t_s": peak_times_s(ro.recording, env.trajectory.motion_start_s).tolist(),
+        "peak_t_s": peak_times_s(ro.recording, from_s_of(env)).tolist(),
         "mechanism": {
             str(c + 1): mechanism(env, pid_m, schedule, c) for c in sorted({limiting, 4})
         },
@@ -458,6 +467,7 @@ def run_case(
     env = env if env is not None else make_case_env(case)
     box, ms = env.gain_box, env.trajectory.motion_start_s
     pid_m = pid_baseline_max_abs_error_m(env, ms)
+    pid_from = pid_baseline_max_abs_error_m(env, from_s_of(env))
     catalogue = schedule_classes(ms, steps)
     for name in classes:
         if name not in catalogue:
@@ -486,10 +496,13 @@ def run_case(
         cls = catalogue[name]
         x0 = current.refine(cls)
         res = optimise(
-            env, pid_m, cls, x0, until_s, budget, sigma0, seed, progress, popsize, fix_last_piece
+            env, pid_from, cls, x0, until_s, budget, sigma0, seed, progress, popsize, fix_last_piece
         )
-        result["classes"][name] = {
+        key = name if FROM_S is None else f"{name} (t >= {FROM_S:g} s)"
+        result["classes"][key] = {
             "parameters": cls.dim,
+            "from_s": from_s_of(env),
+            "pid_max_abs_error_m": pid_from.tolist(),
             "search_until_s": until_s,
             "start": start_name,
             "fixed_last_piece": fix_last_piece,
@@ -497,13 +510,13 @@ def run_case(
             "cpu_s": round(res.cpu_s, 1),
             "search_worst_reduction": res.reduction,
             "search_reductions": res.reductions.tolist(),
-            **analyse(env, pid_m, res.schedule, res.reduction),
+            **analyse(env, pid_from, res.schedule, res.reduction),
             "history_best": np.maximum.accumulate(res.history).tolist()[
                 :: max(1, len(res.history) // 200)
             ],
         }
-        limiting = result["classes"][name]["limiting_cylinder"] - 1
-        full_worst = result["classes"][name]["worst_reduction"]
+        limiting = result["classes"][key]["limiting_cylinder"] - 1
+        full_worst = result["classes"][key]["worst_reduction"]
         current, start_name = res.schedule, f"{name} optimum"
         if on_class is not None:
             on_class(result)
@@ -549,6 +562,10 @@ def markdown(results: dict[str, Any]) -> str:
                 f"{'met' if c['meets_bar'] else 'not met'} | cyl {c['limiting_cylinder']} |"
             )
     lines += [
+        "",
+        "Classes marked (t >= 4 s) measure max|e_i| from the agent's start (the hold "
+        "included) against the PID over the same window: they show whether a schedule meets "
+        "the bar by moving error into the hold, before the bar's window.",
         "",
         "Search window vs whole trajectory (the optimiser evaluated 4 s to the window's "
         "end; 'same': no cylinder's maximum lies after it; 'DIFFERENT': the final gains' "
@@ -712,6 +729,14 @@ def plot(results: dict[str, Any], path: Path) -> None:
     plt.close(fig)
 
 
+def _set_from_s(env: StewartPIDEnv, c: dict[str, Any]) -> np.ndarray:
+    """Set :data:`FROM_S` for the stored class ``c``; the PID baseline over its window."""
+    global FROM_S
+    ms = env.trajectory.motion_start_s
+    FROM_S = None if c.get("from_s", ms) == ms else float(c["from_s"])
+    return pid_baseline_max_abs_error_m(env, from_s_of(env))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--case", type=int, choices=(1, 2), required=True)
@@ -756,6 +781,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="perturbed copies per sigma of each multi-piece optimum (0: skip)",
     )
     p.add_argument(
+        "--from-s",
+        type=float,
+        default=None,
+        help="start of the metric's window, s (default: the motion start, the bar's "
+        "definition; 4: from the agent's start, the hold included); the classes are stored "
+        "as 'NAME (t >= FROM s)'",
+    )
+    p.add_argument(
         "--reanalyse",
         action="store_true",
         help="no search: re-measure the optima in --out's JSON for --case (whole-trajectory "
@@ -788,14 +821,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         atomic_write_text(path.with_suffix(".md"), markdown(allres))
         return allres
 
+    global FROM_S
+    FROM_S = args.from_s
+    keys = [c if FROM_S is None else f"{c} (t >= {FROM_S:g} s)" for c in args.classes]
     allres = json.loads(path.read_text()) if path is not None and path.exists() else {}
     previous = allres.get(str(args.case))
     if args.reanalyse:
         if previous is None:
             p.error(f"--reanalyse: no case {args.case} in {path}")
         env = make_case_env(args.case)
-        pid_m = pid_baseline_max_abs_error_m(env, env.trajectory.motion_start_s)
         for c in previous["classes"].values():
+            pid_m = _set_from_s(env, c)
             c.update(
                 analyse(env, pid_m, schedule_from_dict(c["schedule"]), c["search_worst_reduction"])
             )
@@ -828,9 +864,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             fix_last_piece=args.fix_last_piece,
         )
         bar.close()
-        if previous is not None and args.start_from == args.classes[0]:
+        if previous is not None and args.start_from == keys[0]:
             # a further leg of the same class's search: count every leg's evaluations
-            old, new = previous["classes"][args.start_from], res["classes"][args.start_from]
+            old, new = previous["classes"][keys[0]], res["classes"][keys[0]]
             legs = old.get("legs") or [
                 {k: old.get(k) for k in ("evaluations", "cpu_s", "search_until_s")}
             ]
@@ -841,16 +877,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             save(res)
     if args.robustness > 0:
         env = make_case_env(args.case)
-        pid_m = pid_baseline_max_abs_error_m(env, env.trajectory.motion_start_s)
         for name, c in res["classes"].items():
-            if (args.reanalyse or name in args.classes) and len(c["schedule"]["actions"]) > 1:
+            if (args.reanalyse or name in keys) and len(c["schedule"]["actions"]) > 1:
+                pid_m = _set_from_s(env, c)
                 c["robustness"] = robustness(
                     env, pid_m, schedule_from_dict(c["schedule"]), n=args.robustness
                 )
         save(res)
     print(f"case {args.case}: {ORACLE}")
     for name, c in res["classes"].items():
-        if name not in args.classes and not args.reanalyse:
+        if name not in keys and not args.reanalyse:
             continue
         print(
             f"  {name:13s} ({c['parameters']} parameters, {c['evaluations']} evaluations, "
