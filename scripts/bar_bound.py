@@ -37,6 +37,9 @@ steps after the motion start):
 ``causal-0``
     hold gains and final gains only: [4 s, 5.02 s), then constant (36 parameters): the
     switch from the one to the other at the first reaction step is the only transient;
+``causal-0-hold``
+    ``causal-0`` with the hold split at 4.02 s and 4.5 s (72 parameters): the take-over
+    from the warm-up PID at 4 s eased (with ``--from-s 4`` its transient is measured);
 ``rich``
     ``causal`` with more pieces: [4 s, 5.02 s), single agent steps to 5.16 s, then pieces
     to 5.3 s, 6 s and 9 s, then constant (18 x 12 parameters).
@@ -117,6 +120,9 @@ def schedule_classes(motion_start_s: float, steps: int = 3) -> dict[str, Schedul
         "causal": ScheduleClass("causal", tuple(at(k) for k in range(1, steps + 2))),
         "causal-1": ScheduleClass("causal-1", (at(1), at(2))),
         "causal-0": ScheduleClass("causal-0", (at(1),)),
+        "causal-0-hold": ScheduleClass(
+            "causal-0-hold", (round(motion_start_s - 1 + dt, 9), motion_start_s - 0.5, at(1))
+        ),
         "rich": ScheduleClass("rich", tuple(round(b, 9) for b in rich)),
     }
 
