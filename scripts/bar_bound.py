@@ -670,19 +670,21 @@ def plot(results: dict[str, Any], path: Path) -> None:
         columns.append((case, best))
         if "causal-0" in r["classes"] and best != "causal-0":
             columns.append((case, "causal-0"))
+        held = [n for n in r["classes"] if n.endswith("(t >= 4 s)")]
+        if held:  # the best of those measured from the agent's start (the hold included)
+            columns.append((case, max(held, key=lambda n: r["classes"][n]["worst_reduction"])))
     fig, axes = plt.subplots(
-        4, len(columns), figsize=(5.5 * len(columns), 11), squeeze=False, sharex=True
+        4, len(columns), figsize=(5.5 * len(columns), 11), squeeze=False, sharex="col"
     )
     for j, (case, name) in enumerate(columns):
         r = results[case]
         c = r["classes"][name]
         env = make_case_env(int(case))
-        cls = ScheduleClass(name, tuple(c["schedule"]["piece_starts_s"][1:]))
-        sch = Schedule(cls, np.asarray(c["schedule"]["actions"]))
+        sch = schedule_from_dict(c["schedule"])
         const = r["classes"].get("constant")
         _, ro = full_rollout_max_abs_error_m(env, sch)
         pid_rec = _pid_recording(env)
-        lo, hi = 4.9, 5.4
+        lo, hi = (3.98, 5.4) if c.get("from_s", 5.0) < 5.0 else (4.9, 5.4)
         limiting = c["limiting_cylinder"] - 1
         for ax, rec, label, style in (
             (axes[0, j], pid_rec, "PID (8000, 0.1, 0.1)", "k-"),
@@ -700,7 +702,7 @@ def plot(results: dict[str, Any], path: Path) -> None:
                 "C0--",
                 label="oracle constant",
             )
-        pid5 = r["pid_max_abs_error_m"][4]
+        pid5 = c.get("pid_max_abs_error_m", r["pid_max_abs_error_m"])[4]
         for s in (1, -1):
             axes[0, j].axhline(s * 0.8e3 * pid5, color="0.6", lw=0.8, ls=":")
         axes[0, j].set_ylabel("cylinder 5 error (mm)")
