@@ -1,0 +1,54 @@
+"""Returns and reductions of fixed gains on a case's training task (--reward-weights pid).
+
+Orders fixed gains by the reward and by the metric side by side: whether the stiff corner
+(kp 11000) earns more than the paper's PID, and what ki and kd do to both.
+
+Run: ``python scripts/reward_check.py --case 2``
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+
+from rl.rollout import fixed_gains_rollout, pid_baseline_max_abs_error_m
+from rl.train import Args, make_env
+
+GAINS = [
+    (8000, 8, 4),
+    (11000, 8, 4),
+    (5000, 8, 4),
+    (9500, 8, 4),
+    (11000, 400, 4),
+    (11000, 8, 200),
+    (11000, 800, 400),
+]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--case", type=int, default=2)
+    case = p.parse_args().case
+    args = Args(case=case, reward_weights="pid")
+    env = make_env(args, evaluation=True)
+    start = env.trajectory.motion_start_s
+    base = pid_baseline_max_abs_error_m(env, start)
+    weights = tuple((np.sqrt(args.reward.e_threshold_m2) / base).tolist())
+    args = dataclasses.replace(args, reward=dataclasses.replace(args.reward, error_weights=weights))
+    env = make_env(args, evaluation=True)  # the reward train uses with --reward-weights pid
+    for kp, ki, kd in GAINS:
+        ro = fixed_gains_rollout(env, [kp] * 6, [ki] * 6, [kd] * 6)
+        assert ro.recording is not None
+        rec = ro.recording
+        red = 1 - np.abs(rec.error_m[rec.t_s >= start - 1e-12]).max(axis=0) / base
+        terms = {k: round(float(v.sum())) for k, v in ro.reward_terms.items()}
+        print(
+            f"kp {kp:5d} ki {ki:3d} kd {kd:3d}: return {ro.episode_return:8.1f} {terms} "
+            f"reduction {np.round(red, 3)}"
+        )
+
+
+if __name__ == "__main__":
+    main()
