@@ -691,7 +691,10 @@ class DDPG:
         if "warmup_rng" in state:  # files before the warm-up existed had none
             self.warmup_rng.bit_generator.state = state["warmup_rng"]
         if "target_noise_rng" in state:  # files before TD3's options existed had none
-            self.target_noise_rng.set_state(state["target_noise_rng"])
+            try:
+                self.target_noise_rng.set_state(state["target_noise_rng"])
+            except RuntimeError:  # saved on another device type (CPU <-> CUDA generators):
+                pass  # the smoothing noise continues from this learner's own seed
         counters = state["counters"]
         self.global_step, self.updates = int(counters["global_step"]), int(counters["updates"])
         self.episodes = int(counters["episodes"])

@@ -58,6 +58,8 @@ SMALL = DDPGConfig.paper(
     seed=1,
     device="cpu",
 )
+TD3 = dataclasses.replace(SMALL, twin_critics=True, target_noise=0.2, policy_delay=2)
+"""SMALL with TD3's options: twin critics, target policy smoothing, delayed actor."""
 
 
 def policy_error(agent: DDPG, env: LinearTarget) -> float:
@@ -123,12 +125,13 @@ def test_seeded_runs_are_identical():
         assert torch.equal(a, b)
 
 
-def test_checkpoint_round_trip_and_exact_resume(tmp_path):
+@pytest.mark.parametrize("config", [SMALL, TD3], ids=["ddpg", "td3"])
+def test_checkpoint_round_trip_and_exact_resume(tmp_path, config):
     env = LinearTarget()
-    straight = DDPG(env.observation_space, env.action_space, SMALL)
+    straight = DDPG(env.observation_space, env.action_space, config)
     straight_returns = [r.episode_return for r in learn(env, straight, 16, seed=3)]
 
-    first = DDPG(env.observation_space, env.action_space, SMALL)
+    first = DDPG(env.observation_space, env.action_space, config)
     returns = [r.episode_return for r in learn(env, first, 9, seed=3)]
     save_agent(tmp_path / "ckpt.pt", first, env_id="LinearTarget")
     del first
@@ -485,9 +488,6 @@ def test_a_deep_copy_of_a_learner_updates_its_own_targets():
     )
 
 
-TD3 = dataclasses.replace(SMALL, twin_critics=True, target_noise=0.2, policy_delay=2)
-
-
 def test_td3_options_learn_the_known_policy():
     torch.set_num_threads(1)
     env = LinearTarget()
@@ -534,22 +534,6 @@ def test_td3_update_against_its_definition():
     assert any(
         not torch.equal(p, q) for p, q in zip(agent.actor.parameters(), actor_before, strict=True)
     )
-
-
-def test_td3_checkpoint_resumes_exactly(tmp_path):
-    env = LinearTarget()
-    straight = DDPG(env.observation_space, env.action_space, TD3)
-    straight_returns = [r.episode_return for r in learn(env, straight, 14, seed=3)]
-    first = DDPG(env.observation_space, env.action_space, TD3)
-    returns = [r.episode_return for r in learn(env, first, 9, seed=3)]
-    save_agent(tmp_path / "ckpt.pt", first, env_id="LinearTarget")
-    resumed, _ = load_agent(
-        tmp_path / "ckpt.pt", "LinearTarget", env.observation_space, env.action_space
-    )
-    returns += [r.episode_return for r in learn(env, resumed, 14, seed=3)]
-    assert returns == straight_returns
-    for a, b in zip(_params(straight), _params(resumed), strict=True):
-        assert torch.equal(a, b)
 
 
 def test_one_critic_is_initialised_as_without_twins():
