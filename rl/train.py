@@ -250,6 +250,13 @@ def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> Non
     atomic_write_bytes(path, text.getvalue().encode())
 
 
+def with_pid_reward_weights(args: Args, pid_peak_error_m: np.ndarray) -> Args:
+    """``args`` with the reward's per-cylinder weights of ``--reward-weights pid``:
+    w_i = sqrt(e_threshold_m2) / e_pid,i for the PID baseline's peak errors (m)."""
+    weights = tuple((np.sqrt(args.reward.e_threshold_m2) / pid_peak_error_m).tolist())
+    return dataclasses.replace(args, reward=dataclasses.replace(args.reward, error_weights=weights))
+
+
 def check_args(args: Args) -> str | None:
     """What is wrong with the options (one line naming the value and its limit), or None."""
     if args.case not in (1, 2):
@@ -359,10 +366,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
     baseline = pid_baseline_max_abs_error_m(eval_env, motion_start)  # remembered across runs
     validation = _validation_envs(args) if args.select_on == "validation" else []
     if args.reward_weights == "pid":
-        weights = tuple((np.sqrt(args.reward.e_threshold_m2) / baseline).tolist())
-        args = dataclasses.replace(
-            args, reward=dataclasses.replace(args.reward, error_weights=weights)
-        )
+        args = with_pid_reward_weights(args, baseline)
     config = {
         "command": command,
         "env_id": ENV_ID,

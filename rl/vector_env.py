@@ -397,19 +397,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
                 )
                 expected = self._mech_every * self._substeps
                 for j in np.flatnonzero(active & (self._done < expected)).tolist():
-                    t = (self._blocks[j] * self._substeps + self._done[j]) * cfg.substep_s
-                    failure[j] = (
-                        f"simulation failed at t = {t:.6f} s: non-finite state (or singular "
-                        "mass matrix) in an RK4 step"
-                    )
+                    failure[j] = self._non_finite_message(j)
                     active[j] = False
                 self._blocks[active] += self._mech_every
                 for j in np.flatnonzero(active & (self._diag[:, 0] > END_STOP_FAILURE_M)).tolist():
-                    failure[j] = (
-                        f"simulation failed at t = {self._blocks[j] * self._block_s:.6f} s: "
-                        f"cylinder {int(self._diag[j, 1]) + 1} went "
-                        f"{self._diag[j, 0] * 1e3:.1f} mm through its end stop"
-                    )
+                    failure[j] = self._end_stop_message(j)
                     active[j] = False
             self._finish_step(stepping, active, failure, gains, rewards, terminated, truncated)
         if self.autoreset_mode == AutoresetMode.NEXT_STEP:
@@ -417,6 +409,22 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         else:
             self._ended = np.stack([terminated, truncated], axis=1)
         return self._obs.copy(), rewards, terminated, truncated, self._infos(self._all)
+
+    def _non_finite_message(self, j: int) -> str:
+        """Plant j's failure: a non-finite state in the substep after its ``_done[j]``."""
+        t = (self._blocks[j] * self._substeps + self._done[j]) * self._cfg.substep_s
+        return (
+            f"simulation failed at t = {t:.6f} s: non-finite state (or singular "
+            "mass matrix) in an RK4 step"
+        )
+
+    def _end_stop_message(self, j: int) -> str:
+        """Plant j's failure: a piston through its end stop (``_diag[j]``: depth, cylinder)."""
+        return (
+            f"simulation failed at t = {self._blocks[j] * self._block_s:.6f} s: "
+            f"cylinder {int(self._diag[j, 1]) + 1} went "
+            f"{self._diag[j, 0] * 1e3:.1f} mm through its end stop"
+        )
 
     def _fused_step(self, active: np.ndarray, failure: dict[int, str]) -> None:
         """Every active plant through one agent step in one compiled call
@@ -475,17 +483,9 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         for j in np.flatnonzero(bad).tolist():
             code = int(self._status[j])
             if code == SK.STATUS_NON_FINITE:
-                t = (self._blocks[j] * self._substeps + self._done[j]) * cfg.substep_s
-                failure[j] = (
-                    f"simulation failed at t = {t:.6f} s: non-finite state (or singular "
-                    "mass matrix) in an RK4 step"
-                )
+                failure[j] = self._non_finite_message(j)
             elif code == SK.STATUS_END_STOP:
-                failure[j] = (
-                    f"simulation failed at t = {self._blocks[j] * self._block_s:.6f} s: "
-                    f"cylinder {int(self._diag[j, 1]) + 1} went "
-                    f"{self._diag[j, 0] * 1e3:.1f} mm through its end stop"
-                )
+                failure[j] = self._end_stop_message(j)
             else:
                 failure[j] = (
                     f"simulation failed at t = {self._blocks[j] * self._block_s:.6f} s: a leg "

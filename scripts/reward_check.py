@@ -9,12 +9,11 @@ Run: ``python scripts/reward_check.py --case 2``
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
 from rl.rollout import fixed_gains_rollout, pid_baseline_max_abs_error_m
-from rl.train import Args, make_env
+from rl.train import Args, make_env, with_pid_reward_weights
 
 GAINS = [
     (8000, 8, 4),
@@ -35,9 +34,9 @@ def main() -> None:
     env = make_env(args, evaluation=True)
     start = env.trajectory.motion_start_s
     base = pid_baseline_max_abs_error_m(env, start)
-    weights = tuple((np.sqrt(args.reward.e_threshold_m2) / base).tolist())
-    args = dataclasses.replace(args, reward=dataclasses.replace(args.reward, error_weights=weights))
-    env = make_env(args, evaluation=True)  # the reward train uses with --reward-weights pid
+    env = make_env(
+        with_pid_reward_weights(args, base), evaluation=True
+    )  # the reward train uses with --reward-weights pid
     for kp, ki, kd in GAINS:
         ro = fixed_gains_rollout(env, [kp] * 6, [ki] * 6, [kd] * 6)
         assert ro.recording is not None
