@@ -38,7 +38,7 @@ import torch
 import torch.nn as nn
 
 from rl.noise import GENERAL_NOISE, NoiseConfig, make_noise
-from rl.replay import ReplayBuffer
+from rl.replay import PrioritizedReplayBuffer, ReplayBuffer
 from stewart_pin.validation import ParameterError, Range, require, validate
 
 
@@ -122,6 +122,22 @@ class DDPGConfig:
     all of them: an asymmetric actor-critic (Pinto et al. 2018), for an observation whose
     tail holds what only training can know (``StewartPIDEnv(privileged_observation=True)``
     with 24: the policy keeps the paper's observation). None: both see everything."""
+    prioritized_replay: bool = False
+    """Proportional prioritised replay (Schaul et al. 2016): transitions are replayed with
+    probability proportional to (|TD error| + ``priority_eps``)^``priority_alpha``, and
+    the critic's squared errors weighted by importance-sampling weights whose exponent
+    goes linearly from ``priority_beta`` to 1 over ``priority_beta_updates`` updates; with
+    twin critics the priority is the larger of the two TD errors. For tasks whose
+    informative transitions are rare (a motion start: 2-3 of an episode's 800). False:
+    uniform replay (the paper)."""
+    priority_alpha: float = 0.6
+    """Prioritisation exponent (0: uniform, 1: fully proportional; Schaul et al.: 0.6)."""
+    priority_beta: float = 0.4
+    """Initial importance-sampling exponent (Schaul et al.: 0.4), annealed to 1."""
+    priority_beta_updates: int = 100_000
+    """Gradient updates over which the importance-sampling exponent reaches 1."""
+    priority_eps: float = 1e-6
+    """Added to |TD error| so that no transition's priority is zero (scaled reward units)."""
     initial_action: tuple[float, ...] | None = None
     """If given, the actor's output bias is set to atanh(initial_action) (values in
     (-1, 1), one per action or one for all) so the untrained policy starts there instead
@@ -178,6 +194,10 @@ class DDPGConfig:
         "target_noise_clip": Range(ge=0, le=10),
         "policy_delay": Range(ge=1, le=1000),
         "actor_inputs": Range(ge=1),
+        "priority_alpha": Range(ge=0, le=1),
+        "priority_beta": Range(ge=0, le=1),
+        "priority_beta_updates": Range(ge=1),
+        "priority_eps": Range(gt=0, le=1),
         "initial_action": Range(gt=-1, lt=1),
         "seed": Range(ge=0),
     }
@@ -538,7 +558,17 @@ class DDPG:
         self.target_noise_rng = torch.Generator(device=self.device)
         self.target_noise_rng.manual_seed(int(seeds[3].generate_state(1, np.uint64)[0] >> 1))
         self._last_actor_loss = torch.zeros((), device=self.device)
-        self.buffer = ReplayBuffer(config.buffer_size, self.obs_dim, self.act_dim)
+        self.buffer: ReplayBuffer = (
+            PrioritizedReplayBuffer(
+                config.buffer_size,
+                self.obs_dim,
+                self.act_dim,
+                config.priority_alpha,
+                config.priority_eps,
+            )
+            if config.prioritized_replay
+            else ReplayBuffer(config.buffer_size, self.obs_dim, self.act_dim)
+        )
         self.global_step = 0  # environment steps taken while learning
         self.updates = 0  # gradient updates done
         self.episodes = 0  # episodes finished while learning
@@ -606,7 +636,14 @@ class DDPG:
         update ("loss/actor" is then the last actor step's).
         """
         c = self.config
-        batch = self.buffer.sample(c.batch_size, self.sample_rng, self.device)
+        weights: torch.Tensor | None = None
+        if isinstance(self.buffer, PrioritizedReplayBuffer):
+            beta = self.priority_beta()
+            batch, leaves, weights = self.buffer.sample_prioritized(
+                c.batch_size, self.sample_rng, beta, self.device
+            )
+        else:
+            batch = self.buffer.sample(c.batch_size, self.sample_rng, self.device)
         with torch.no_grad():
             next_action = self.actor_target(batch.next_observations[:, : self.actor_inputs])
             if c.target_noise > 0:
@@ -627,14 +664,17 @@ class DDPG:
 
         _set_training(self._critic_modules, True)
         if isinstance(self.critic, TwinCritic):
-            q1, q2 = self.critic.both(batch.observations, batch.actions)
-            critic_loss = nn.functional.mse_loss(q1, target_q) + nn.functional.mse_loss(
-                q2, target_q
-            )
+            q: tuple[torch.Tensor, ...] = self.critic.both(batch.observations, batch.actions)
         else:
-            critic_loss = nn.functional.mse_loss(
-                self.critic(batch.observations, batch.actions), target_q
-            )
+            q = (self.critic(batch.observations, batch.actions),)
+        if weights is None:
+            errors = [nn.functional.mse_loss(qi, target_q) for qi in q]
+        else:  # importance-weighted squared TD errors; the new priorities are |TD error|
+            errors = [(weights * (qi - target_q).square()).mean() for qi in q]
+            td_abs = torch.stack([(qi - target_q).abs() for qi in q]).amax(dim=0)
+            assert isinstance(self.buffer, PrioritizedReplayBuffer)
+            self.buffer.update_priorities(leaves, td_abs.detach().cpu().numpy())
+        critic_loss = errors[0] if len(errors) == 1 else errors[0] + errors[1]
         _zero_grad(self._critic_params)
         critic_loss.backward()
         clip_gradients(self._critic_params, c.critic_grad_clip, c.clip_method)
@@ -655,6 +695,12 @@ class DDPG:
         self.updates += 1
         critic_value, actor_value = torch.stack([critic_loss, self._last_actor_loss]).tolist()
         return {"loss/critic": critic_value, "loss/actor": actor_value, "q/mean": -actor_value}
+
+    def priority_beta(self) -> float:
+        """The importance-sampling exponent of the next update (prioritised replay)."""
+        c = self.config
+        frac = min(1.0, self.updates / c.priority_beta_updates)
+        return c.priority_beta + (1.0 - c.priority_beta) * frac
 
     # ----------------------------------------------------------------------------- state
     def state_dict(self, include_buffer: bool = True) -> dict[str, Any]:
@@ -709,11 +755,18 @@ def unfused_update(agent: DDPG) -> dict[str, float]:
     update against bit for bit, and the baseline of ``benchmarks/bench_rl.py``.
     """
     c = agent.config
-    if c.twin_critics or c.target_noise > 0 or c.policy_delay != 1 or c.actor_inputs is not None:
+    if (
+        c.twin_critics
+        or c.target_noise > 0
+        or c.policy_delay != 1
+        or c.actor_inputs is not None
+        or c.prioritized_replay
+    ):
         raise ValueError(
             "unfused_update is the DDPG update as first written: twin_critics=False, "
-            f"target_noise=0, policy_delay=1, actor_inputs=None (got {c.twin_critics}, "
-            f"{c.target_noise}, {c.policy_delay}, {c.actor_inputs})"
+            "target_noise=0, policy_delay=1, actor_inputs=None, prioritized_replay=False "
+            f"(got {c.twin_critics}, {c.target_noise}, {c.policy_delay}, {c.actor_inputs}, "
+            f"{c.prioritized_replay})"
         )
     batch = agent.buffer.sample(c.batch_size, agent.sample_rng, agent.device)
     with torch.no_grad():
