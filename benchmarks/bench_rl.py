@@ -13,6 +13,9 @@ rates are per core and a busy machine slows both sides alike:
   128, Adam, BN, per-parameter clipping) with the fused update, against the same
   settings with :func:`rl.ddpg.unfused_update` (the update before this change); the
   paper's settings (``DDPGConfig.paper()``, RMSprop, 512 units) likewise;
+* gradient updates/s of the shipped settings with prioritised replay
+  (``--ddpg.prioritized-replay``: the sum tree's draws and priority writes) against the
+  same settings with uniform replay;
 * the implied wall time of one 800-step training episode at one update per step.
 
 Usage: ``python benchmarks/bench_rl.py [--steps 200] [--updates 200] [--num-envs 16]
@@ -22,6 +25,7 @@ Usage: ``python benchmarks/bench_rl.py [--steps 200] [--updates 200] [--num-envs
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -85,7 +89,11 @@ def update_benchmarks(updates: int, repeat: int) -> dict[str, float]:
     obs_space = gym.spaces.Box(-10.0, 10.0, (24,), np.float32)
     act_space = gym.spaces.Box(-1.0, 1.0, (18,), np.float32)
     agents = {}
-    for name, config in (("shipped", fast_ddpg()), ("paper", DDPGConfig.paper(device="cpu"))):
+    for name, config in (
+        ("shipped", fast_ddpg()),
+        ("paper", DDPGConfig.paper(device="cpu")),
+        ("prioritized", dataclasses.replace(fast_ddpg(), prioritized_replay=True)),
+    ):
         agent = DDPG(obs_space, act_space, config)
         rng = np.random.default_rng(0)
         for _ in range(1000):
@@ -97,13 +105,25 @@ def update_benchmarks(updates: int, repeat: int) -> dict[str, float]:
     jobs = {}
     for name, agent in agents.items():
         jobs[f"{name} fused"] = lambda a=agent: [a.update() for _ in range(updates)]
-        jobs[f"{name} unfused"] = lambda a=agent: [unfused_update(a) for _ in range(updates)]
+        if not agent.config.prioritized_replay:
+            jobs[f"{name} unfused"] = lambda a=agent: [unfused_update(a) for _ in range(updates)]
     for job in jobs.values():  # warm-up
         job()
     for _ in range(repeat):
         for name, job in jobs.items():
             rates.setdefault(name, []).append(updates / _timed(job))
     return {k: max(v) for k, v in rates.items()}
+
+
+def print_updates(up: dict[str, float]) -> None:
+    for name in ("shipped", "paper"):
+        fused, unfused = up[f"{name} fused"], up[f"{name} unfused"]
+        print(f"updates/s, {name:7s} settings, fused:         {fused:8.1f}")
+        print(f"updates/s, {name:7s} settings, unfused:       {unfused:8.1f}")
+        print(f"  fused / unfused:                          {fused / unfused:8.2f}")
+    per = up["prioritized fused"]
+    print(f"updates/s, shipped + prioritized replay:    {per:8.1f}")
+    print(f"  prioritized / uniform replay:             {per / up['shipped fused']:8.2f}")
 
 
 def main() -> None:
@@ -119,11 +139,7 @@ def main() -> None:
 
     if args.updates_only:
         up = update_benchmarks(args.updates, args.repeat)
-        for name in ("shipped", "paper"):
-            fused, unfused = up[f"{name} fused"], up[f"{name} unfused"]
-            print(f"updates/s, {name:7s} settings, fused:         {fused:8.1f}")
-            print(f"updates/s, {name:7s} settings, unfused:       {unfused:8.1f}")
-            print(f"  fused / unfused:                          {fused / unfused:8.2f}")
+        print_updates(up)
         return
     env = env_benchmarks(args.steps, args.num_envs, args.repeat)
     print(f"env steps/s, StewartPID-v0 (case 2):        {env['single']:8.1f}")
@@ -133,11 +149,7 @@ def main() -> None:
     print(f"  vector / single env (per core):           {env['vector'] / env['single']:8.2f}")
 
     up = update_benchmarks(args.updates, args.repeat)
-    for name in ("shipped", "paper"):
-        fused, unfused = up[f"{name} fused"], up[f"{name} unfused"]
-        print(f"updates/s, {name:7s} settings, fused:         {fused:8.1f}")
-        print(f"updates/s, {name:7s} settings, unfused:       {unfused:8.1f}")
-        print(f"  fused / unfused:                          {fused / unfused:8.2f}")
+    print_updates(up)
     for label, steps_s, updates_s in (
         ("before (single env, unfused)", env["single"], up["shipped unfused"]),
         ("now (vector env, fused)", env["vector"], up["shipped fused"]),

@@ -30,6 +30,9 @@ OBS_DIM = 24
 """The paper's observation: displacements, errors, error integrals, currents (6 each)."""
 PRIVILEGED_DIM = 12
 """Extra values of ``privileged_observation``: the reference's next two steps per leg."""
+PEAK_DIM = 6
+"""Further privileged values when the reward has a peak term (``RewardConfig.k_peak``):
+each cylinder's running peak weighted error."""
 """Agent sample time (Table 2: 0.02 s)."""
 
 TASK_IDS = {1: "StewartPID-Case1-v0", 2: "StewartPID-Case2-v0"}
@@ -148,6 +151,15 @@ class RewardConfig:
     """Threshold on |e_m e_n|, m^2 (paper: 8e-6)."""
     k_t: float = 100.0
     """Over-travel penalty when isDone fires (paper: 100)."""
+    k_peak: float = 0.0
+    """Weight of the running-peak penalty, 1/m (the paper: none, 0): each step pays
+    ``-k_peak * sum_i max(0, |w_i e_i| - m_i)`` and then raises the running peak m_i of
+    cylinder i's weighted error over the episode's agent steps (m_i starts at the error
+    of the reset). The terms telescope: an episode's sum is ``-k_peak * sum_i (max_t |w_i
+    e_i(t)| - |w_i e_i(reset)|)``, the per-cylinder peak error that the 20 % bar measures,
+    which the paper's per-step terms barely see (a 0.03 mm spike over 2 of 800 steps).
+    With ``privileged_observation`` the critic is given the running peaks (the term is
+    Markov only with them)."""
     error_weights: tuple[float, ...] = (1.0,) * 6
     """Per-cylinder weights w_i: the reward sees w_i e_i instead of e_i (the paper: all 1).
     Weights of 1 / (each cylinder's PID peak error) make the reward care about every
@@ -168,7 +180,6 @@ class RewardConfig:
 _PAIRS = np.triu_indices(6, k=1)  # the 15 pairs m < n
 REWARD_TERMS = ("position", "max_error", "coupling", "over_travel")
 """The reward's terms, in ``info`` as ``reward/<term>``."""
-_REWARD_KEYS = tuple(f"reward/{k}" for k in REWARD_TERMS)
 
 
 def thresholded(x: np.ndarray, threshold: float, k_below: float, k_above: float) -> np.ndarray:
@@ -176,12 +187,21 @@ def thresholded(x: np.ndarray, threshold: float, k_below: float, k_above: float)
     return np.where(x <= threshold, k_below, k_above) * (threshold - x)
 
 
-def reward_terms(error_m: np.ndarray, done: bool, cfg: RewardConfig) -> dict[str, float]:
-    """The four reward terms for six position errors (m); their sum is the step reward."""
+def weighted_abs_error_m(error_m: np.ndarray, cfg: RewardConfig) -> np.ndarray:
+    """|w_i e_i| per cylinder, m: what the reward's terms see."""
+    return np.abs(np.asarray(error_m, dtype=float) * np.asarray(cfg.error_weights))
+
+
+def reward_terms(
+    error_m: np.ndarray, done: bool, cfg: RewardConfig, peak_rise_m: np.ndarray | None = None
+) -> dict[str, float]:
+    """The four reward terms for six position errors (m); their sum is the step reward.
+    With ``cfg.k_peak > 0`` a fifth, "peak": ``-k_peak * sum(peak_rise_m)`` (the rise of
+    each cylinder's running peak weighted error on this step, m)."""
     error_m = np.asarray(error_m, dtype=float) * np.asarray(cfg.error_weights)
     e2 = error_m**2
     coupling = np.abs(error_m[_PAIRS[0]] * error_m[_PAIRS[1]])
-    return {
+    terms = {
         "position": float(
             np.sum(thresholded(e2, cfg.e_threshold_m2, cfg.k_e_below, cfg.k_e_above))
         ),
@@ -191,6 +211,10 @@ def reward_terms(error_m: np.ndarray, done: bool, cfg: RewardConfig) -> dict[str
         ),
         "over_travel": float(-cfg.k_t * float(done)),
     }
+    if cfg.k_peak > 0:
+        rise = 0.0 if peak_rise_m is None else float(np.sum(peak_rise_m))
+        terms["peak"] = -cfg.k_peak * rise
+    return terms
 
 
 @dataclass(frozen=True)
@@ -268,6 +292,8 @@ class StewartPIDEnv(gym.Env):
         max_error   = -1e5 * max_i e_i^2
         coupling    = sum_{m<n} k_cp * (8e-6 - |e_m e_n|),    k_cp = 2e5 both sides
         over_travel = -100 * isDone
+        peak        = -k_peak * sum_i max(0, |e_i| - m_i)   (k_peak > 0 only, not the paper's;
+                                                        m_i: the running peak of |e_i|)
 
     Reading (REFERENCE.md): the paper's formula lost its signs and inequality signs; its
     text says each thresholded term rewards below its threshold and penalises above it,
@@ -309,7 +335,8 @@ class StewartPIDEnv(gym.Env):
     the gains are ``warmup_gains``):
 
     * ``reward/position``, ``reward/max_error``, ``reward/coupling``,
-      ``reward/over_travel`` (float): the step's reward terms, summing to the reward;
+      ``reward/over_travel`` (float): the step's reward terms, summing to the reward
+      (and ``reward/peak`` where ``RewardConfig.k_peak > 0``);
     * ``t_s`` (float): simulated time after the step, s;
     * ``delta_l_m``, ``reference_delta_l_m``, ``error_m`` (6,): piston displacements,
       their reference and the errors e_i = reference − ΔL, m;
@@ -365,7 +392,9 @@ class StewartPIDEnv(gym.Env):
       the next agent step (indices 24-29) and over the one after (30-35), divided by
       ``obs_scales.error_scale_m``. The trajectory is known in advance, so these are
       exact; they explain the part of the next errors that the paper's observation
-      cannot (the reference's velocity).
+      cannot (the reference's velocity). With a peak term in the reward
+      (``RewardConfig.k_peak > 0``), 6 more (36-41): each cylinder's running peak
+      |w_i e_i| over the episode so far, in error scales.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": round(1 / AGENT_STEP_S)}
@@ -467,7 +496,12 @@ class StewartPIDEnv(gym.Env):
                 f"privileged_observation = {privileged_observation!r} must be True or False"
             )
         self.privileged_observation = bool(privileged_observation)
-        self.obs_dim = OBS_DIM + (PRIVILEGED_DIM if self.privileged_observation else 0)
+        self._peak_term = self.reward_config.k_peak > 0
+        self.obs_dim = OBS_DIM + (
+            PRIVILEGED_DIM + (PEAK_DIM if self._peak_term else 0)
+            if self.privileged_observation
+            else 0
+        )
         clip = self.obs_scales.clip
         self.observation_space = gym.spaces.Box(-clip, clip, (self.obs_dim,), np.float32)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (18,), np.float32)
@@ -479,6 +513,7 @@ class StewartPIDEnv(gym.Env):
         self._last_obs = np.zeros(self.obs_dim, np.float32)
         self._ended: tuple[bool, bool] | None = None  # (terminated, truncated) once over
         self._last_info: dict[str, Any] = {}
+        self._peak_m = np.zeros(6)  # running peak |w_i e_i| of the episode (k_peak > 0)
         self._viewer: Any = None  # render_mode "human": the meshcat viewer, started on first use
 
     # ------------------------------------------------------------------ simulator access
@@ -515,6 +550,8 @@ class StewartPIDEnv(gym.Env):
         )
         if self.privileged_observation:
             raw = np.concatenate([raw, self._privileged(sim)])
+            if self._peak_term:
+                raw = np.concatenate([raw, self._peak_m / s.error_scale_m])
         return np.clip(raw, -s.clip, s.clip).astype(np.float32)
 
     def _privileged(self, sim: Simulator) -> np.ndarray:
@@ -536,10 +573,11 @@ class StewartPIDEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._sim = self._starting_simulator()
+        self._peak_m = weighted_abs_error_m(self._sim.error_m, self.reward_config)
         self._last_obs = self._observation()
         self._ended = None
         kp, ki, kd = (np.full(6, g) for g in self.warmup_gains)
-        self._last_info = self._info(dict.fromkeys(REWARD_TERMS, 0.0), kp, ki, kd)
+        self._last_info = self._info(dict.fromkeys(self._reward_terms, 0.0), kp, ki, kd)
         if self.render_mode == "human":
             self.render()
         return self._last_obs.copy(), dict(self._last_info)
@@ -549,7 +587,7 @@ class StewartPIDEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         kp, ki, kd = gains_from_action(action, self.gain_box)
         if self._ended is not None:  # past the end: nothing to simulate, same flags again
-            info = {**self._last_info, **dict.fromkeys(_REWARD_KEYS, 0.0)}
+            info = {**self._last_info, **{f"reward/{k}": 0.0 for k in self._reward_terms}}
             return self._last_obs.copy(), 0.0, self._ended[0], self._ended[1], info
         from stewart_pin.simulator import SimulationError
 
@@ -561,11 +599,19 @@ class StewartPIDEnv(gym.Env):
             failure = str(exc)
         if failure is None:
             done = bool(np.any(self._outside(sim.delta_l_m)))
-            terms = reward_terms(sim.error_m, done, self.reward_config)
+            rise = None
+            if self._peak_term:
+                now = weighted_abs_error_m(sim.error_m, self.reward_config)
+                rise = np.maximum(now - self._peak_m, 0.0)
+                self._peak_m = np.maximum(self._peak_m, now)
+            terms = reward_terms(sim.error_m, done, self.reward_config, rise)
             self._last_obs = self._observation()
         else:
             done = True
-            terms = {**dict.fromkeys(REWARD_TERMS, 0.0), "over_travel": -self.reward_config.k_t}
+            terms = {
+                **dict.fromkeys(self._reward_terms, 0.0),
+                "over_travel": -self.reward_config.k_t,
+            }
         reward = float(sum(terms.values()))
         truncated = (not done) and sim.t_s >= self.trajectory.duration_s - 1e-9
         info = self._info(terms, kp, ki, kd)
@@ -647,6 +693,11 @@ class StewartPIDEnv(gym.Env):
             kp=np.array(kp, dtype=float), ki=np.array(ki, dtype=float), kd=np.array(kd, dtype=float)
         )
         return info
+
+    @property
+    def _reward_terms(self) -> tuple[str, ...]:
+        """The reward's terms in this env: REWARD_TERMS, and "peak" if k_peak > 0."""
+        return REWARD_TERMS + (("peak",) if self._peak_term else ())
 
     @property
     def simulator(self) -> Simulator | None:

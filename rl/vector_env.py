@@ -120,6 +120,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
                 "privileged_observation = True is not supported by StewartPIDVectorEnv "
                 "(num_envs > 1); use the single env"
             )
+        if any(e.reward_config.k_peak > 0 for e in self.envs):
+            raise ValueError(
+                "a reward peak term (RewardConfig.k_peak > 0) is not supported by "
+                "StewartPIDVectorEnv (num_envs > 1); use the single env"
+            )
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
         for j, e in enumerate(self.envs):

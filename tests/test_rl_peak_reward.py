@@ -1,0 +1,85 @@
+"""The reward's running-peak term (RewardConfig.k_peak): its telescoping sum against the
+episode's peak errors computed from the infos, the privileged running peaks, refusals."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from rl.env import OBS_DIM, PEAK_DIM, PRIVILEGED_DIM, REWARD_TERMS, RewardConfig, StewartPIDEnv
+from rl.vector_env import StewartPIDVectorEnv
+from stewart_pin.validation import ParameterError
+
+WEIGHTS = (1.0, 2.0, 0.5, 1.0, 6.0, 1.5)
+
+
+def _env(k_peak: float = 2e6, **kw) -> StewartPIDEnv:
+    reward = RewardConfig(k_peak=k_peak, error_weights=WEIGHTS)
+    return StewartPIDEnv(case=2, duration_s=5.6, agent_start_s=4.8, reward=reward, **kw)
+
+
+def test_peak_terms_sum_to_the_episodes_weighted_peak_errors():
+    """Per step: the reward is the sum of its terms. Over the episode (the motion start
+    included): the peak terms sum to -k_peak * sum_i (max_t |w_i e_i| - |w_i e_i(reset)|),
+    with the maxima taken independently from the infos' errors."""
+    env = _env()
+    _, info = env.reset(seed=0)
+    assert info["reward/peak"] == 0.0 and set(info) >= {f"reward/{k}" for k in REWARD_TERMS}
+    errors, peak_terms = [np.abs(info["error_m"]) * WEIGHTS], []
+    rng = np.random.default_rng(1)
+    term = trunc = False
+    while not (term or trunc):
+        _, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 18).astype(np.float32))
+        parts = [v for k, v in info.items() if k.startswith("reward/")]
+        assert len(parts) == len(REWARD_TERMS) + 1
+        assert reward == pytest.approx(sum(parts), rel=1e-12, abs=1e-9)
+        errors.append(np.abs(info["error_m"]) * WEIGHTS)
+        peak_terms.append(info["reward/peak"])
+    assert trunc and not term
+    errors = np.array(errors)
+    expected = -2e6 * float(np.sum(errors.max(axis=0) - errors[0]))
+    assert sum(peak_terms) == pytest.approx(expected, rel=1e-12)
+    assert expected < -100  # the motion start raises the peaks: not a zero term
+    assert all(p <= 0 for p in peak_terms)
+
+
+def test_the_peak_term_leaves_the_papers_terms_alone():
+    """The paper's four terms are those of the env without the term, action for action."""
+    plain, peak = _env(k_peak=0.0), _env()
+    _, info0 = plain.reset(seed=0)
+    _, info1 = peak.reset(seed=0)
+    assert "reward/peak" not in info0
+    rng = np.random.default_rng(2)
+    for _ in range(15):
+        a = rng.uniform(-1, 1, 18).astype(np.float32)
+        o0, r0, *_, info0 = plain.step(a)
+        o1, r1, *_, info1 = peak.step(a)
+        np.testing.assert_array_equal(o0, o1)
+        for k in REWARD_TERMS:
+            assert info0[f"reward/{k}"] == info1[f"reward/{k}"]
+        assert r1 == pytest.approx(r0 + info1["reward/peak"], rel=1e-12, abs=1e-9)
+
+
+def test_privileged_running_peaks_and_reset():
+    env = _env(privileged_observation=True)
+    assert env.observation_space.shape == (OBS_DIM + PRIVILEGED_DIM + PEAK_DIM,)
+    scale = env.obs_scales.error_scale_m
+    for episode in range(2):  # the second reset starts the peaks again
+        obs, info = env.reset(seed=episode)
+        running = np.abs(info["error_m"]) * WEIGHTS
+        np.testing.assert_allclose(obs[-PEAK_DIM:] * scale, running, rtol=1e-6, atol=1e-9)
+        for _ in range(20):
+            obs, *_, info = env.step(np.ones(18, np.float32))
+            running = np.maximum(running, np.abs(info["error_m"]) * WEIGHTS)
+            np.testing.assert_allclose(obs[-PEAK_DIM:] * scale, running, rtol=1e-6, atol=1e-9)
+    check_env(env, skip_render_check=True)
+
+
+def test_peak_term_refusals():
+    with pytest.raises(ParameterError, match="k_peak"):
+        RewardConfig(k_peak=-1.0)
+    with pytest.raises(ValueError, match="k_peak"):
+        StewartPIDVectorEnv(
+            2, case=2, duration_s=5.6, agent_start_s=4.8, reward=RewardConfig(k_peak=1e6)
+        )
