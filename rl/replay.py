@@ -67,7 +67,10 @@ class ReplayBuffer:
     ) -> ReplayBatch:
         if self.size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        idx = rng.integers(0, self.size, size=batch_size)
+        return self.gather(rng.integers(0, self.size, size=batch_size), device)
+
+    def gather(self, idx: np.ndarray, device: torch.device | str = "cpu") -> ReplayBatch:
+        """The transitions at ``idx`` as a batch on ``device``."""
 
         def t(a: np.ndarray) -> torch.Tensor:
             return torch.as_tensor(a[idx], device=device)
@@ -147,10 +150,10 @@ class SumTree:
         if index.size == 0:
             return
         self.tree[index + self.size] = value
-        node = np.unique((index + self.size) >> 1)  # leaves share one depth: so do parents
-        while node.size and node[0] >= 1:
+        node = (index + self.size) >> 1  # leaves share one depth: so do their ancestors
+        for _ in range(self.size.bit_length() - 1):  # a repeated node gets the same sum twice
             self.tree[node] = self.tree[2 * node] + self.tree[2 * node + 1]
-            node = np.unique(node >> 1)
+            node >>= 1
 
     def find(self, prefix: np.ndarray) -> np.ndarray:
         """For each ``prefix`` in [0, total): the leaf i with cumsum[i-1] <= prefix <
@@ -227,19 +230,8 @@ class PrioritizedReplayBuffer(ReplayBuffer):
         probability = self.tree.leaves()[idx] / total
         weights = (self.size * probability) ** (-beta)
         weights /= weights.max()
-
-        def t(a: np.ndarray) -> torch.Tensor:
-            return torch.as_tensor(a[idx], device=device)
-
-        batch = ReplayBatch(
-            t(self.observations),
-            t(self.actions),
-            t(self.rewards),
-            t(self.next_observations),
-            t(self.terminated),
-        )
         w = torch.as_tensor(weights.astype(np.float32).reshape(-1, 1), device=device)
-        return batch, idx, w
+        return self.gather(idx, device), idx, w
 
     def update_priorities(self, idx: np.ndarray, td_abs: np.ndarray) -> None:
         """p_i := |TD error_i| + eps for the sampled leaves."""

@@ -60,6 +60,9 @@ SMALL = DDPGConfig.paper(
 )
 TD3 = dataclasses.replace(SMALL, twin_critics=True, target_noise=0.2, policy_delay=2)
 """SMALL with TD3's options: twin critics, target policy smoothing, delayed actor."""
+PER = dataclasses.replace(SMALL, prioritized_replay=True, priority_beta_updates=500)
+PER_TD3 = dataclasses.replace(TD3, prioritized_replay=True, priority_beta_updates=500)
+"""SMALL and TD3 with prioritised replay (the exponent beta reaching 1 within the tests)."""
 
 
 def policy_error(agent: DDPG, env: LinearTarget) -> float:
@@ -125,7 +128,9 @@ def test_seeded_runs_are_identical():
         assert torch.equal(a, b)
 
 
-@pytest.mark.parametrize("config", [SMALL, TD3], ids=["ddpg", "td3"])
+@pytest.mark.parametrize(
+    "config", [SMALL, TD3, PER, PER_TD3], ids=["ddpg", "td3", "ddpg-per", "td3-per"]
+)
 def test_checkpoint_round_trip_and_exact_resume(tmp_path, config):
     env = LinearTarget()
     straight = DDPG(env.observation_space, env.action_space, config)

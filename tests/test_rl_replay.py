@@ -1,10 +1,10 @@
 """Prioritised replay: the sum tree against a cumulative sum, the sampling law against its
-definition, the learner's importance-weighted update recomputed by hand, exact resume."""
+definition, the learner's importance-weighted update recomputed by hand (exact resume:
+tests/test_rl_ddpg.py's resume test, parametrised)."""
 
 from __future__ import annotations
 
 import copy
-import dataclasses
 
 import numpy as np
 import pytest
@@ -12,14 +12,10 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rl.checkpoint import load_agent, save_agent
 from rl.ddpg import DDPG, DDPGConfig, learn, unfused_update
 from rl.replay import PrioritizedReplayBuffer, SumTree
 from stewart_pin.validation import ParameterError
-from tests.test_rl_ddpg import SMALL, TD3, LinearTarget, policy_error
-
-PER = dataclasses.replace(SMALL, prioritized_replay=True, priority_beta_updates=500)
-PER_TD3 = dataclasses.replace(TD3, prioritized_replay=True, priority_beta_updates=500)
+from tests.test_rl_ddpg import PER, PER_TD3, SMALL, LinearTarget, policy_error
 
 
 @settings(max_examples=60, deadline=None)
@@ -171,25 +167,6 @@ def test_prioritized_replay_learns_the_known_policy():
     after = policy_error(agent, env)
     assert after < 0.15, f"mean |mu(s) - a*(s)| = {after:.3f} after 1500 steps (PER)"
     assert agent.priority_beta() == 1.0  # annealed over its 500 updates
-
-
-@pytest.mark.parametrize("config", [PER, PER_TD3], ids=["ddpg", "td3"])
-def test_prioritized_checkpoint_resumes_exactly(tmp_path, config):
-    env = LinearTarget()
-    straight = DDPG(env.observation_space, env.action_space, config)
-    straight_returns = [r.episode_return for r in learn(env, straight, 14, seed=3)]
-    first = DDPG(env.observation_space, env.action_space, config)
-    returns = [r.episode_return for r in learn(env, first, 8, seed=3)]
-    save_agent(tmp_path / "ckpt.pt", first, env_id="LinearTarget")
-    resumed, _ = load_agent(
-        tmp_path / "ckpt.pt", "LinearTarget", env.observation_space, env.action_space
-    )
-    assert isinstance(resumed.buffer, PrioritizedReplayBuffer)
-    np.testing.assert_array_equal(resumed.buffer.tree.tree, first.buffer.tree.tree)
-    returns += [r.episode_return for r in learn(env, resumed, 14, seed=3)]
-    assert returns == straight_returns
-    for a, b in zip(straight.actor.parameters(), resumed.actor.parameters(), strict=True):
-        assert torch.equal(a, b)
 
 
 def test_a_uniform_buffer_does_not_load_as_prioritized():
