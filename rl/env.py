@@ -26,6 +26,7 @@ if TYPE_CHECKING:
 
 ENV_ID = "StewartPID-v0"
 AGENT_STEP_S = 0.02
+"""Agent sample time (Table 2: 0.02 s)."""
 OBS_DIM = 24
 """The paper's observation: displacements, errors, error integrals, currents (6 each)."""
 PRIVILEGED_DIM = 12
@@ -33,7 +34,6 @@ PRIVILEGED_DIM = 12
 PEAK_DIM = 6
 """Further privileged values when the reward has a peak term (``RewardConfig.k_peak``):
 each cylinder's running peak weighted error."""
-"""Agent sample time (Table 2: 0.02 s)."""
 
 TASK_IDS = {1: "StewartPID-Case1-v0", 2: "StewartPID-Case2-v0"}
 """The tasks ``stewart-pin train`` trains on, one per paper case, registered by :mod:`rl`."""
