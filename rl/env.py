@@ -32,7 +32,8 @@ OBS_DIM = 24
 PRIVILEGED_DIM = 12
 """Extra values of ``privileged_observation``: the reference's next two steps per leg."""
 PEAK_DIM = 6
-"""Further privileged values when the reward has a peak term (``RewardConfig.k_peak``):
+"""Further privileged values when the reward has a peak term (``RewardConfig.k_peak`` or
+``k_worst_peak``):
 each cylinder's running peak weighted error."""
 
 TASK_IDS = {1: "StewartPID-Case1-v0", 2: "StewartPID-Case2-v0"}
@@ -160,6 +161,14 @@ class RewardConfig:
     which the paper's per-step terms barely see (a 0.03 mm spike over 2 of 800 steps).
     With ``privileged_observation`` the critic is given the running peaks (the term is
     Markov only with them)."""
+    k_worst_peak: float = 0.0
+    """Weight of the worst-cylinder running-peak penalty, 1/m (the paper: none, 0): each
+    step pays ``-k_worst_peak`` times the rise of ``max_i m_i`` (the running peaks of
+    ``k_peak``), so an episode's sum is ``-k_worst_peak * (max_t max_i |w_i e_i(t)| -
+    max_i |w_i e_i(reset)|)``: with the ``--reward-weights pid`` weights the worst
+    cylinder's peak relative to its PID peak, which is the bar's measure (every cylinder
+    at least 20 % below). A sum over cylinders (``k_peak``) instead trades one cylinder's
+    peak for the others'."""
     error_weights: tuple[float, ...] = (1.0,) * 6
     """Per-cylinder weights w_i: the reward sees w_i e_i instead of e_i (the paper: all 1).
     Weights of 1 / (each cylinder's PID peak error) make the reward care about every
@@ -193,11 +202,16 @@ def weighted_abs_error_m(error_m: np.ndarray, cfg: RewardConfig) -> np.ndarray:
 
 
 def reward_terms(
-    error_m: np.ndarray, done: bool, cfg: RewardConfig, peak_rise_m: np.ndarray | None = None
+    error_m: np.ndarray,
+    done: bool,
+    cfg: RewardConfig,
+    peaks_m: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> dict[str, float]:
     """The four reward terms for six position errors (m); their sum is the step reward.
-    With ``cfg.k_peak > 0`` a fifth, "peak": ``-k_peak * sum(peak_rise_m)`` (the rise of
-    each cylinder's running peak weighted error on this step, m)."""
+    ``peaks_m``: each cylinder's running peak weighted error before and after this step,
+    m (None: unchanged). With ``cfg.k_peak > 0`` a term "peak", ``-k_peak * sum(after -
+    before)``; with ``cfg.k_worst_peak > 0`` a term "worst_peak", ``-k_worst_peak *
+    (max(after) - max(before))``."""
     error_m = np.asarray(error_m, dtype=float) * np.asarray(cfg.error_weights)
     e2 = error_m**2
     coupling = np.abs(error_m[_PAIRS[0]] * error_m[_PAIRS[1]])
@@ -211,9 +225,11 @@ def reward_terms(
         ),
         "over_travel": float(-cfg.k_t * float(done)),
     }
+    before, after = (np.zeros(6), np.zeros(6)) if peaks_m is None else peaks_m
     if cfg.k_peak > 0:
-        rise = 0.0 if peak_rise_m is None else float(np.sum(peak_rise_m))
-        terms["peak"] = -cfg.k_peak * rise
+        terms["peak"] = -cfg.k_peak * float(np.sum(after - before))
+    if cfg.k_worst_peak > 0:
+        terms["worst_peak"] = -cfg.k_worst_peak * float(np.max(after) - np.max(before))
     return terms
 
 
@@ -294,6 +310,7 @@ class StewartPIDEnv(gym.Env):
         over_travel = -100 * isDone
         peak        = -k_peak * sum_i max(0, |e_i| - m_i)   (k_peak > 0 only, not the paper's;
                                                         m_i: the running peak of |e_i|)
+        worst_peak  = -k_worst_peak * (max_i m_i' - max_i m_i)  (k_worst_peak > 0 only; m_i' after the step)
 
     Reading (REFERENCE.md): the paper's formula lost its signs and inequality signs; its
     text says each thresholded term rewards below its threshold and penalises above it,
@@ -336,7 +353,8 @@ class StewartPIDEnv(gym.Env):
 
     * ``reward/position``, ``reward/max_error``, ``reward/coupling``,
       ``reward/over_travel`` (float): the step's reward terms, summing to the reward
-      (and ``reward/peak`` where ``RewardConfig.k_peak > 0``);
+      (and ``reward/peak``, ``reward/worst_peak`` where ``RewardConfig.k_peak``,
+      ``k_worst_peak`` > 0);
     * ``t_s`` (float): simulated time after the step, s;
     * ``delta_l_m``, ``reference_delta_l_m``, ``error_m`` (6,): piston displacements,
       their reference and the errors e_i = reference − ΔL, m;
@@ -393,7 +411,7 @@ class StewartPIDEnv(gym.Env):
       ``obs_scales.error_scale_m``. The trajectory is known in advance, so these are
       exact; they explain the part of the next errors that the paper's observation
       cannot (the reference's velocity). With a peak term in the reward
-      (``RewardConfig.k_peak > 0``), 6 more (36-41): each cylinder's running peak
+      (``RewardConfig.k_peak`` or ``k_worst_peak`` > 0), 6 more (36-41): each cylinder's running peak
       |w_i e_i| over the episode so far, in error scales.
     """
 
@@ -496,7 +514,7 @@ class StewartPIDEnv(gym.Env):
                 f"privileged_observation = {privileged_observation!r} must be True or False"
             )
         self.privileged_observation = bool(privileged_observation)
-        self._peak_term = self.reward_config.k_peak > 0
+        self._peak_term = self.reward_config.k_peak > 0 or self.reward_config.k_worst_peak > 0
         self.obs_dim = OBS_DIM + (
             PRIVILEGED_DIM + (PEAK_DIM if self._peak_term else 0)
             if self.privileged_observation
@@ -599,12 +617,12 @@ class StewartPIDEnv(gym.Env):
             failure = str(exc)
         if failure is None:
             done = bool(np.any(self._outside(sim.delta_l_m)))
-            rise = None
+            peaks = None
             if self._peak_term:
                 now = weighted_abs_error_m(sim.error_m, self.reward_config)
-                rise = np.maximum(now - self._peak_m, 0.0)
-                self._peak_m = np.maximum(self._peak_m, now)
-            terms = reward_terms(sim.error_m, done, self.reward_config, rise)
+                peaks = (self._peak_m, np.maximum(self._peak_m, now))
+                self._peak_m = peaks[1]
+            terms = reward_terms(sim.error_m, done, self.reward_config, peaks)
             self._last_obs = self._observation()
         else:
             done = True
@@ -696,8 +714,14 @@ class StewartPIDEnv(gym.Env):
 
     @property
     def _reward_terms(self) -> tuple[str, ...]:
-        """The reward's terms in this env: REWARD_TERMS, and "peak" if k_peak > 0."""
-        return REWARD_TERMS + (("peak",) if self._peak_term else ())
+        """The reward's terms in this env: REWARD_TERMS, then "peak" and "worst_peak" where
+        their weights are > 0."""
+        c = self.reward_config
+        return (
+            REWARD_TERMS
+            + (("peak",) if c.k_peak > 0 else ())
+            + (("worst_peak",) if c.k_worst_peak > 0 else ())
+        )
 
     @property
     def simulator(self) -> Simulator | None:

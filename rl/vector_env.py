@@ -120,9 +120,9 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
                 "privileged_observation = True is not supported by StewartPIDVectorEnv "
                 "(num_envs > 1); use the single env"
             )
-        if any(e.reward_config.k_peak > 0 for e in self.envs):
+        if any(e.reward_config.k_peak > 0 or e.reward_config.k_worst_peak > 0 for e in self.envs):
             raise ValueError(
-                "a reward peak term (RewardConfig.k_peak > 0) is not supported by "
+                "a reward peak term (RewardConfig.k_peak or k_worst_peak > 0) is not supported by "
                 "StewartPIDVectorEnv (num_envs > 1); use the single env"
             )
         self.single_observation_space = first.observation_space

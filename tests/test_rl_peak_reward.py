@@ -1,5 +1,6 @@
-"""The reward's running-peak term (RewardConfig.k_peak): its telescoping sum against the
-episode's peak errors computed from the infos, the privileged running peaks, refusals."""
+"""The reward's running-peak terms (RewardConfig.k_peak, k_worst_peak): their telescoping
+sums against the episode's peak errors computed from the infos, the privileged running
+peaks, refusals."""
 
 from __future__ import annotations
 
@@ -14,8 +15,8 @@ from stewart_pin.validation import ParameterError
 WEIGHTS = (1.0, 2.0, 0.5, 1.0, 6.0, 1.5)
 
 
-def _env(k_peak: float = 2e6, **kw) -> StewartPIDEnv:
-    reward = RewardConfig(k_peak=k_peak, error_weights=WEIGHTS)
+def _env(k_peak: float = 2e6, k_worst_peak: float = 0.0, **kw) -> StewartPIDEnv:
+    reward = RewardConfig(k_peak=k_peak, k_worst_peak=k_worst_peak, error_weights=WEIGHTS)
     return StewartPIDEnv(case=2, duration_s=5.6, agent_start_s=4.8, reward=reward, **kw)
 
 
@@ -44,6 +45,30 @@ def test_peak_terms_sum_to_the_episodes_weighted_peak_errors():
     assert all(p <= 0 for p in peak_terms)
 
 
+def test_worst_peak_terms_sum_to_the_worst_cylinders_peak():
+    """The worst-cylinder term alone: its sum is -k * (max over the episode and the
+    cylinders of |w_i e_i| - the reset's largest), from the infos."""
+    env = _env(k_peak=0.0, k_worst_peak=3e6)
+    _, info = env.reset(seed=0)
+    assert "reward/peak" not in info and info["reward/worst_peak"] == 0.0
+    errors, terms = [np.abs(info["error_m"]) * WEIGHTS], []
+    rng = np.random.default_rng(3)
+    term = trunc = False
+    while not (term or trunc):
+        _, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 18).astype(np.float32))
+        parts = [v for k, v in info.items() if k.startswith("reward/")]
+        assert reward == pytest.approx(sum(parts), rel=1e-12, abs=1e-9)
+        errors.append(np.abs(info["error_m"]) * WEIGHTS)
+        terms.append(info["reward/worst_peak"])
+    errors = np.array(errors)
+    expected = -3e6 * float(errors.max() - errors[0].max())
+    assert sum(terms) == pytest.approx(expected, rel=1e-12)
+    assert expected < -100 and all(t <= 0 for t in terms)
+    # it rises only when the worst cylinder's peak does: fewer steps than the sum's
+    rises = np.diff(np.maximum.accumulate(errors, axis=0), axis=0)
+    assert sum(t < 0 for t in terms) <= int(np.sum(rises.sum(axis=1) > 0))
+
+
 def test_the_peak_term_leaves_the_papers_terms_alone():
     """The paper's four terms are those of the env without the term, action for action."""
     plain, peak = _env(k_peak=0.0), _env()
@@ -61,8 +86,9 @@ def test_the_peak_term_leaves_the_papers_terms_alone():
         assert r1 == pytest.approx(r0 + info1["reward/peak"], rel=1e-12, abs=1e-9)
 
 
-def test_privileged_running_peaks_and_reset():
-    env = _env(privileged_observation=True)
+@pytest.mark.parametrize("weights", [(2e6, 0.0), (0.0, 2e6)], ids=["sum", "worst"])
+def test_privileged_running_peaks_and_reset(weights):
+    env = _env(*weights, privileged_observation=True)
     assert env.observation_space.shape == (OBS_DIM + PRIVILEGED_DIM + PEAK_DIM,)
     scale = env.obs_scales.error_scale_m
     for episode in range(2):  # the second reset starts the peaks again
@@ -79,7 +105,8 @@ def test_privileged_running_peaks_and_reset():
 def test_peak_term_refusals():
     with pytest.raises(ParameterError, match="k_peak"):
         RewardConfig(k_peak=-1.0)
-    with pytest.raises(ValueError, match="k_peak"):
-        StewartPIDVectorEnv(
-            2, case=2, duration_s=5.6, agent_start_s=4.8, reward=RewardConfig(k_peak=1e6)
-        )
+    with pytest.raises(ParameterError, match="k_worst_peak"):
+        RewardConfig(k_worst_peak=-1.0)
+    for reward in (RewardConfig(k_peak=1e6), RewardConfig(k_worst_peak=1e6)):
+        with pytest.raises(ValueError, match="k_peak or k_worst_peak"):
+            StewartPIDVectorEnv(2, case=2, duration_s=5.6, agent_start_s=4.8, reward=reward)
