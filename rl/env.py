@@ -154,10 +154,11 @@ class RewardConfig:
     """Over-travel penalty when isDone fires (paper: 100)."""
     k_peak: float = 0.0
     """Weight of the running-peak penalty, 1/m (the paper: none, 0): each step pays
-    ``-k_peak * sum_i max(0, |w_i e_i| - m_i)`` and then raises the running peak m_i of
-    cylinder i's weighted error over the episode's agent steps (m_i starts at the error
-    of the reset). The terms telescope: an episode's sum is ``-k_peak * sum_i (max_t |w_i
-    e_i(t)| - |w_i e_i(reset)|)``, the per-cylinder peak error that the 20 % bar measures,
+    ``-k_peak * sum_i max(0, p_i - m_i)`` and then raises the running peak m_i of
+    cylinder i's weighted error to p_i, the largest |w_i e_i| within the step on the
+    simulator's 1 ms record grid (``Simulator.track_step_peak``: a spike between two agent
+    samples counts, as it does in the metrics); m_i starts at the error of the reset. The terms telescope: an episode's sum is ``-k_peak * sum_i (max_t |w_i
+    e_i(t)| - |w_i e_i(reset)|)``, t over the 1 ms grid, the per-cylinder peak error that the 20 % bar measures,
     which the paper's per-step terms barely see (a 0.03 mm spike over 2 of 800 steps).
     With ``privileged_observation`` the critic is given the running peaks (the term is
     Markov only with them)."""
@@ -308,8 +309,8 @@ class StewartPIDEnv(gym.Env):
         max_error   = -1e5 * max_i e_i^2
         coupling    = sum_{m<n} k_cp * (8e-6 - |e_m e_n|),    k_cp = 2e5 both sides
         over_travel = -100 * isDone
-        peak        = -k_peak * sum_i max(0, |e_i| - m_i)   (k_peak > 0 only, not the paper's;
-                                                        m_i: the running peak of |e_i|)
+        peak        = -k_peak * sum_i max(0, p_i - m_i)   (k_peak > 0 only, not the paper's;
+                      p_i: the step's largest |e_i| on the 1 ms grid, m_i: their running peak)
         worst_peak  = -k_worst_peak * (max_i m_i' - max_i m_i)  (k_worst_peak > 0 only; m_i' after the step)
 
     Reading (REFERENCE.md): the paper's formula lost its signs and inequality signs; its
@@ -538,9 +539,11 @@ class StewartPIDEnv(gym.Env):
     def _make_simulator(self) -> Simulator:
         from stewart_pin.simulator import Simulator
 
-        return Simulator(
+        sim = Simulator(
             self.trajectory, record=self.record, controller=self.controller, **self.simulator_kwargs
         )
+        sim.track_step_peak = self._peak_term  # the peak terms see spikes between samples
+        return sim
 
     def _starting_simulator(self) -> Simulator:
         if self._start is None:
@@ -619,7 +622,7 @@ class StewartPIDEnv(gym.Env):
             done = bool(np.any(self._outside(sim.delta_l_m)))
             peaks = None
             if self._peak_term:
-                now = weighted_abs_error_m(sim.error_m, self.reward_config)
+                now = weighted_abs_error_m(sim.step_peak_abs_error_m, self.reward_config)
                 peaks = (self._peak_m, np.maximum(self._peak_m, now))
                 self._peak_m = peaks[1]
             terms = reward_terms(sim.error_m, done, self.reward_config, peaks)

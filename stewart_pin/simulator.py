@@ -273,6 +273,13 @@ class Simulator:
         self.actuator = actuator or ActuatorParams()
         self.config = config or SimulatorConfig()
         self.record = record
+        self.track_step_peak = False
+        """If True, every :meth:`step` sets ``step_peak_abs_error_m``: each leg's largest |e|
+        over the step's samples every ``record_period_s`` (the recording's grid, on which
+        the metrics take their maxima), its end included; a reward can then see a spike
+        between two agent samples. Off by default (it costs the outputs of those samples)."""
+        self.step_peak_abs_error_m = np.zeros(6)
+        """Largest |e| of each leg over the last step, m (``track_step_peak``; else zeros)."""
         self.model = model or StewartModel(self.geometry, self.inertia)
         if self.model.geometry != self.geometry or self.model.inertia != self.inertia:
             raise ParameterError(
@@ -439,8 +446,11 @@ class Simulator:
                 f"a step would run past the trajectory's duration {self.trajectory.duration_s} s",
             )
         start = _time.perf_counter()
+        if self.track_step_peak:
+            self.step_peak_abs_error_m = np.zeros(6)
         if self._fused:
             self._fused_step(gains)
+            self._end_step_peak()
             self.wall_s += _time.perf_counter() - start
             return
         left = self._blocks_per_step
@@ -451,7 +461,14 @@ class Simulator:
             self._advance_blocks(gains, n)
             left -= n
         self._update_outputs()
+        self._end_step_peak()
         self.wall_s += _time.perf_counter() - start
+
+    def _end_step_peak(self) -> None:
+        if self.track_step_peak:  # the step's end, on the reference the PIDs saw
+            np.maximum(
+                self.step_peak_abs_error_m, np.abs(self.error_m), out=self.step_peak_abs_error_m
+            )
 
     def _fused_step(self, gains: np.ndarray) -> None:
         """One agent step in one compiled call (:func:`stewart_pin.step_kernels.advance_refreshed`):
@@ -459,7 +476,7 @@ class Simulator:
         c = self.config
         n_blocks = self._blocks_per_step
         first = self._block * self._substeps
-        if self.record:
+        if self.record or self.track_step_peak:
             n_rec = (
                 first + n_blocks * self._substeps
             ) // self._rec_every - first // self._rec_every
@@ -501,13 +518,7 @@ class Simulator:
             END_STOP_FAILURE_M,
             self._dl,
         )
-        if self.record and rows > 0:
-            self._buf.t.append(
-                (np.arange(first // self._rec_every + 1, first // self._rec_every + rows + 1))
-                * c.record_period_s
-            )
-            self._buf.state.append(out[:rows].copy())
-            self._buf.current.append(cur[:rows].copy())
+        self._keep_rows(first, rows, out, cur)
         if status == SK.STATUS_NON_FINITE:
             raise SimulationError(
                 t0 + done * c.substep_s,
@@ -580,13 +591,30 @@ class Simulator:
         self._block += n_blocks
         self.t_s = self._block * self._block_s
         self._check_state()
-        if self.record and rows > 0:
-            self._buf.t.append(
-                (np.arange(first // self._rec_every + 1, first // self._rec_every + rows + 1))
-                * c.record_period_s
-            )
+        self._keep_rows(first, rows, out, cur)
+
+    def _keep_rows(self, first: int, rows: int, out: np.ndarray, cur: np.ndarray) -> None:
+        """The samples a kernel call wrote from substep ``first`` on: into the recording,
+        and into this step's peak error (``track_step_peak``)."""
+        if rows <= 0 or not (self.record or self.track_step_peak):
+            return
+        k0 = first // self._rec_every
+        t = np.arange(k0 + 1, k0 + rows + 1) * self.config.record_period_s
+        if self.record:
+            self._buf.t.append(t)
             self._buf.state.append(out[:rows].copy())
             self._buf.current.append(cur[:rows].copy())
+        if self.track_step_peak:
+            dl = K.outputs(
+                np.ascontiguousarray(out[:rows]),
+                np.ascontiguousarray(cur[:rows]),
+                self._pk,
+                self._base,
+                self._plat,
+                self._leg0,
+            )[0]
+            err = np.abs(self.trajectory.delta_l(t) - dl).max(axis=0)
+            np.maximum(self.step_peak_abs_error_m, err, out=self.step_peak_abs_error_m)
 
     def _scipy_blocks(self, gains, n_blocks, out, cur) -> int:
         """The ``"scipy"`` integrator: solve_ivp (DOP853) block by block on the compiled RHS."""

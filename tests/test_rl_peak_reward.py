@@ -20,11 +20,21 @@ def _env(k_peak: float = 2e6, k_worst_peak: float = 0.0, **kw) -> StewartPIDEnv:
     return StewartPIDEnv(case=2, duration_s=5.6, agent_start_s=4.8, reward=reward, **kw)
 
 
+def _record_peaks(env: StewartPIDEnv) -> tuple[np.ndarray, np.ndarray]:
+    """(|w e| at the reset, max over the episode's 1 ms record of |w e|) per cylinder,
+    from the simulator's recording: independent of the env's running peaks."""
+    rec = env.simulator.recording()
+    after = rec.t_s > env.agent_start_s + 1e-9
+    start = np.abs(rec.error_m[np.argmin(np.abs(rec.t_s - env.agent_start_s))]) * WEIGHTS
+    return start, (np.abs(rec.error_m[after]) * WEIGHTS).max(axis=0)
+
+
 def test_peak_terms_sum_to_the_episodes_weighted_peak_errors():
     """Per step: the reward is the sum of its terms. Over the episode (the motion start
     included): the peak terms sum to -k_peak * sum_i (max_t |w_i e_i| - |w_i e_i(reset)|),
-    with the maxima taken independently from the infos' errors."""
-    env = _env()
+    with the maxima over the 1 ms grid taken from the recording; they exceed those of the
+    agent samples (a spike between two samples counts)."""
+    env = _env(record=True)
     _, info = env.reset(seed=0)
     assert info["reward/peak"] == 0.0 and set(info) >= {f"reward/{k}" for k in REWARD_TERMS}
     errors, peak_terms = [np.abs(info["error_m"]) * WEIGHTS], []
@@ -38,17 +48,19 @@ def test_peak_terms_sum_to_the_episodes_weighted_peak_errors():
         errors.append(np.abs(info["error_m"]) * WEIGHTS)
         peak_terms.append(info["reward/peak"])
     assert trunc and not term
-    errors = np.array(errors)
-    expected = -2e6 * float(np.sum(errors.max(axis=0) - errors[0]))
-    assert sum(peak_terms) == pytest.approx(expected, rel=1e-12)
+    start, peak = _record_peaks(env)
+    expected = -2e6 * float(np.sum(np.maximum(peak, start) - start))
+    assert sum(peak_terms) == pytest.approx(expected, rel=1e-9)
     assert expected < -100  # the motion start raises the peaks: not a zero term
     assert all(p <= 0 for p in peak_terms)
+    sampled = np.array(errors).max(axis=0)  # the agent samples miss some of the peak
+    assert np.all(peak >= sampled - 1e-12) and np.any(peak > sampled * 1.001)
 
 
 def test_worst_peak_terms_sum_to_the_worst_cylinders_peak():
     """The worst-cylinder term alone: its sum is -k * (max over the episode and the
     cylinders of |w_i e_i| - the reset's largest), from the infos."""
-    env = _env(k_peak=0.0, k_worst_peak=3e6)
+    env = _env(k_peak=0.0, k_worst_peak=3e6, record=True)
     _, info = env.reset(seed=0)
     assert "reward/peak" not in info and info["reward/worst_peak"] == 0.0
     errors, terms = [np.abs(info["error_m"]) * WEIGHTS], []
@@ -60,13 +72,10 @@ def test_worst_peak_terms_sum_to_the_worst_cylinders_peak():
         assert reward == pytest.approx(sum(parts), rel=1e-12, abs=1e-9)
         errors.append(np.abs(info["error_m"]) * WEIGHTS)
         terms.append(info["reward/worst_peak"])
-    errors = np.array(errors)
-    expected = -3e6 * float(errors.max() - errors[0].max())
-    assert sum(terms) == pytest.approx(expected, rel=1e-12)
+    start, peak = _record_peaks(env)
+    expected = -3e6 * float(max(peak.max(), start.max()) - start.max())
+    assert sum(terms) == pytest.approx(expected, rel=1e-9)
     assert expected < -100 and all(t <= 0 for t in terms)
-    # it rises only when the worst cylinder's peak does: fewer steps than the sum's
-    rises = np.diff(np.maximum.accumulate(errors, axis=0), axis=0)
-    assert sum(t < 0 for t in terms) <= int(np.sum(rises.sum(axis=1) > 0))
 
 
 def test_the_peak_term_leaves_the_papers_terms_alone():
@@ -97,7 +106,9 @@ def test_privileged_running_peaks_and_reset(weights):
         np.testing.assert_allclose(obs[-PEAK_DIM:] * scale, running, rtol=1e-6, atol=1e-9)
         for _ in range(20):
             obs, *_, info = env.step(np.ones(18, np.float32))
-            running = np.maximum(running, np.abs(info["error_m"]) * WEIGHTS)
+            step_peak = env.simulator.step_peak_abs_error_m
+            assert np.all(step_peak >= np.abs(info["error_m"]))  # the step's end included
+            running = np.maximum(running, step_peak * WEIGHTS)
             np.testing.assert_allclose(obs[-PEAK_DIM:] * scale, running, rtol=1e-6, atol=1e-9)
     check_env(env, skip_render_check=True)
 
