@@ -374,3 +374,21 @@ def test_end_stop_failure_names_the_cylinder_and_the_depth(model):
         sim._check_state()
     assert sim.end_stop_contact
     assert sim.end_stop_first_contact_s == pytest.approx(17 * sim.config.substep_s)
+
+
+def test_pinocchio_leg_path_steps_as_the_compiled_one():
+    """leg_dynamics="pinocchio" runs the block-by-block RK4 loop in Python, "compiled" one
+    fused kernel call per step: the same integrator and the same dynamics to rounding
+    (the pose and twist agree to 1e-13 after 10 agent steps; another integrator on the
+    Python path, DOP853 for instance, leaves them ~4e-11 apart)."""
+    traj = paper_case(2, 5.4)
+    states = {}
+    for legs in ("compiled", "pinocchio"):
+        sim = Simulator(traj, record=False, config=SimulatorConfig(leg_dynamics=legs))
+        sim.reset()
+        for _ in range(10):
+            sim.step(9000.0, 8.0, 4.0)
+        states[legs] = sim.state.copy()
+    np.testing.assert_allclose(
+        states["pinocchio"][:12], states["compiled"][:12], rtol=0, atol=1e-13
+    )
