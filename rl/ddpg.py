@@ -636,11 +636,10 @@ class DDPG:
         update ("loss/actor" is then the last actor step's).
         """
         c = self.config
-        weights: torch.Tensor | None = None
-        if isinstance(self.buffer, PrioritizedReplayBuffer):
-            beta = self.priority_beta()
-            batch, leaves, weights = self.buffer.sample_prioritized(
-                c.batch_size, self.sample_rng, beta, self.device
+        prioritized = self.buffer if isinstance(self.buffer, PrioritizedReplayBuffer) else None
+        if prioritized is not None:
+            batch, leaves, weights = prioritized.sample_prioritized(
+                c.batch_size, self.sample_rng, self.priority_beta(), self.device
             )
         else:
             batch = self.buffer.sample(c.batch_size, self.sample_rng, self.device)
@@ -667,13 +666,12 @@ class DDPG:
             q: tuple[torch.Tensor, ...] = self.critic.both(batch.observations, batch.actions)
         else:
             q = (self.critic(batch.observations, batch.actions),)
-        if weights is None:
+        if prioritized is None:
             errors = [nn.functional.mse_loss(qi, target_q) for qi in q]
         else:  # importance-weighted squared TD errors; the new priorities are |TD error|
             errors = [(weights * (qi - target_q).square()).mean() for qi in q]
             td_abs = torch.stack([(qi - target_q).abs() for qi in q]).amax(dim=0)
-            assert isinstance(self.buffer, PrioritizedReplayBuffer)
-            self.buffer.update_priorities(leaves, td_abs.detach().cpu().numpy())
+            prioritized.update_priorities(leaves, td_abs.detach().cpu().numpy())
         critic_loss = errors[0] if len(errors) == 1 else errors[0] + errors[1]
         _zero_grad(self._critic_params)
         critic_loss.backward()

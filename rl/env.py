@@ -226,11 +226,12 @@ def reward_terms(
         ),
         "over_travel": float(-cfg.k_t * float(done)),
     }
-    before, after = (np.zeros(6), np.zeros(6)) if peaks_m is None else peaks_m
-    if cfg.k_peak > 0:
-        terms["peak"] = -cfg.k_peak * float(np.sum(after - before))
-    if cfg.k_worst_peak > 0:
-        terms["worst_peak"] = -cfg.k_worst_peak * float(np.max(after) - np.max(before))
+    if cfg.k_peak > 0 or cfg.k_worst_peak > 0:  # (the paper's reward allocates nothing here)
+        before, after = (np.zeros(6), np.zeros(6)) if peaks_m is None else peaks_m
+        if cfg.k_peak > 0:
+            terms["peak"] = -cfg.k_peak * float(np.sum(after - before))
+        if cfg.k_worst_peak > 0:
+            terms["worst_peak"] = -cfg.k_worst_peak * float(np.max(after) - np.max(before))
     return terms
 
 

@@ -25,10 +25,8 @@ def main() -> None:
     base = pid_baseline_max_abs_error_m(env, start)
     stiff = np.clip(action_from_gains(11000.0, 0.1, 0.1, env.gain_box), -1, 1)
 
-    def reduction(act) -> np.ndarray:
-        rec = rollout(env, act).recording
-        assert rec is not None
-        return 1 - np.abs(rec.error_m[rec.t_s >= start - 1e-12]).max(axis=0) / base
+    def reduction(act) -> np.ndarray:  # from the recording (record=True)
+        return 1 - rollout(env, act).max_abs_error_m(start) / base
 
     print("policy as trained      ", np.round(reduction(agent.policy), 3))
     for until in (start, start + 0.02, start + 0.04):

@@ -39,9 +39,7 @@ def main() -> None:
     )  # the reward train uses with --reward-weights pid
     for kp, ki, kd in GAINS:
         ro = fixed_gains_rollout(env, [kp] * 6, [ki] * 6, [kd] * 6)
-        assert ro.recording is not None
-        rec = ro.recording
-        red = 1 - np.abs(rec.error_m[rec.t_s >= start - 1e-12]).max(axis=0) / base
+        red = 1 - ro.max_abs_error_m(start) / base  # from the recording (evaluation env)
         terms = {k: round(float(v.sum())) for k, v in ro.reward_terms.items()}
         print(
             f"kp {kp:5d} ki {ki:3d} kd {kd:3d}: return {ro.episode_return:8.1f} {terms} "

@@ -493,13 +493,17 @@ def test_a_deep_copy_of_a_learner_updates_its_own_targets():
     )
 
 
-def test_td3_options_learn_the_known_policy():
+@pytest.mark.parametrize("config", [TD3, PER], ids=["td3", "per"])
+def test_learner_options_learn_the_known_policy(config):
+    """TD3's options, and prioritised replay, each learn the known policy in 1500 steps."""
     torch.set_num_threads(1)
     env = LinearTarget()
-    agent = DDPG(env.observation_space, env.action_space, TD3)
+    agent = DDPG(env.observation_space, env.action_space, config)
     learn(env, agent, total_episodes=150, seed=0)
     after = policy_error(agent, env)
-    assert after < 0.15, f"mean |mu(s) - a*(s)| = {after:.3f} after 1500 steps (TD3 options)"
+    assert after < 0.15, f"mean |mu(s) - a*(s)| = {after:.3f} after 1500 steps"
+    if config.prioritized_replay:
+        assert agent.priority_beta() == 1.0  # annealed over its 500 updates
 
 
 def test_td3_update_against_its_definition():

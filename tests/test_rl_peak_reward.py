@@ -29,49 +29,52 @@ def _record_peaks(env: StewartPIDEnv) -> tuple[np.ndarray, np.ndarray]:
     return start, (np.abs(rec.error_m[after]) * WEIGHTS).max(axis=0)
 
 
+def _random_episode(
+    env: StewartPIDEnv, seed: int, term: str
+) -> tuple[dict, np.ndarray, list[float]]:
+    """Random actions from ``reset(seed=0)`` to the episode's end, a truncation; per step
+    the reward is the sum of its terms, the paper's four and ``term``. Returns the reset's
+    info, the weighted |e| at every agent sample (the reset's first) and ``term`` per step."""
+    _, info = env.reset(seed=0)
+    reset_info = info
+    errors, values = [np.abs(info["error_m"]) * WEIGHTS], []
+    rng = np.random.default_rng(seed)
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = rng.uniform(-1, 1, 18).astype(np.float32)
+        _, reward, terminated, truncated, info = env.step(action)
+        parts = [v for k, v in info.items() if k.startswith("reward/")]
+        assert len(parts) == len(REWARD_TERMS) + 1
+        assert reward == pytest.approx(sum(parts), rel=1e-12, abs=1e-9)
+        errors.append(np.abs(info["error_m"]) * WEIGHTS)
+        values.append(info[f"reward/{term}"])
+    assert truncated and not terminated
+    return reset_info, np.array(errors), values
+
+
 def test_peak_terms_sum_to_the_episodes_weighted_peak_errors():
     """Per step: the reward is the sum of its terms. Over the episode (the motion start
     included): the peak terms sum to -k_peak * sum_i (max_t |w_i e_i| - |w_i e_i(reset)|),
     with the maxima over the 1 ms grid taken from the recording; they exceed those of the
     agent samples (a spike between two samples counts)."""
     env = _env(record=True)
-    _, info = env.reset(seed=0)
+    info, errors, peak_terms = _random_episode(env, 1, "peak")
     assert info["reward/peak"] == 0.0 and set(info) >= {f"reward/{k}" for k in REWARD_TERMS}
-    errors, peak_terms = [np.abs(info["error_m"]) * WEIGHTS], []
-    rng = np.random.default_rng(1)
-    term = trunc = False
-    while not (term or trunc):
-        _, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 18).astype(np.float32))
-        parts = [v for k, v in info.items() if k.startswith("reward/")]
-        assert len(parts) == len(REWARD_TERMS) + 1
-        assert reward == pytest.approx(sum(parts), rel=1e-12, abs=1e-9)
-        errors.append(np.abs(info["error_m"]) * WEIGHTS)
-        peak_terms.append(info["reward/peak"])
-    assert trunc and not term
     start, peak = _record_peaks(env)
     expected = -2e6 * float(np.sum(np.maximum(peak, start) - start))
     assert sum(peak_terms) == pytest.approx(expected, rel=1e-9)
     assert expected < -100  # the motion start raises the peaks: not a zero term
     assert all(p <= 0 for p in peak_terms)
-    sampled = np.array(errors).max(axis=0)  # the agent samples miss some of the peak
+    sampled = errors.max(axis=0)  # the agent samples miss some of the peak
     assert np.all(peak >= sampled - 1e-12) and np.any(peak > sampled * 1.001)
 
 
 def test_worst_peak_terms_sum_to_the_worst_cylinders_peak():
     """The worst-cylinder term alone: its sum is -k * (max over the episode and the
-    cylinders of |w_i e_i| - the reset's largest), from the infos."""
+    cylinders of |w_i e_i| - the reset's largest), from the recording."""
     env = _env(k_peak=0.0, k_worst_peak=3e6, record=True)
-    _, info = env.reset(seed=0)
+    info, _, terms = _random_episode(env, 3, "worst_peak")
     assert "reward/peak" not in info and info["reward/worst_peak"] == 0.0
-    errors, terms = [np.abs(info["error_m"]) * WEIGHTS], []
-    rng = np.random.default_rng(3)
-    term = trunc = False
-    while not (term or trunc):
-        _, reward, term, trunc, info = env.step(rng.uniform(-1, 1, 18).astype(np.float32))
-        parts = [v for k, v in info.items() if k.startswith("reward/")]
-        assert reward == pytest.approx(sum(parts), rel=1e-12, abs=1e-9)
-        errors.append(np.abs(info["error_m"]) * WEIGHTS)
-        terms.append(info["reward/worst_peak"])
     start, peak = _record_peaks(env)
     expected = -3e6 * float(max(peak.max(), start.max()) - start.max())
     assert sum(terms) == pytest.approx(expected, rel=1e-9)

@@ -1,6 +1,6 @@
 """Prioritised replay: the sum tree against a cumulative sum, the sampling law against its
-definition, the learner's importance-weighted update recomputed by hand (exact resume:
-tests/test_rl_ddpg.py's resume test, parametrised)."""
+definition, the learner's importance-weighted update recomputed by hand (exact resume and
+learning the known policy: tests/test_rl_ddpg.py's tests of those, parametrised)."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from rl.ddpg import DDPG, DDPGConfig, learn, unfused_update
 from rl.replay import PrioritizedReplayBuffer, SumTree
 from stewart_pin.validation import ParameterError
-from tests.test_rl_ddpg import PER, PER_TD3, SMALL, LinearTarget, policy_error
+from tests.test_rl_ddpg import PER, PER_TD3, SMALL, LinearTarget
 
 
 @settings(max_examples=60, deadline=None)
@@ -157,16 +157,6 @@ def test_prioritized_update_against_its_definition(config):
     got = agent.buffer.tree.leaves(len(buf))
     for leaf, k in last.items():
         assert got[leaf] == pytest.approx((td[k] + c.priority_eps) ** c.priority_alpha, rel=1e-5)
-
-
-def test_prioritized_replay_learns_the_known_policy():
-    torch.set_num_threads(1)
-    env = LinearTarget()
-    agent = DDPG(env.observation_space, env.action_space, PER)
-    learn(env, agent, total_episodes=150, seed=0)
-    after = policy_error(agent, env)
-    assert after < 0.15, f"mean |mu(s) - a*(s)| = {after:.3f} after 1500 steps (PER)"
-    assert agent.priority_beta() == 1.0  # annealed over its 500 updates
 
 
 def test_a_uniform_buffer_does_not_load_as_prioritized():
