@@ -10,7 +10,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, fields
 from functools import cached_property
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -69,12 +69,43 @@ class GainBox:
     """Integral gain range, mA/(m s)."""
     kd: tuple[float, float] = (0.0, 400.0)
     """Derivative gain range, mA s/m."""
+    scale: Literal["linear", "log"] = "linear"
+    """How an action a in [-1, 1] becomes a gain: ``"linear"`` (the paper's reading of
+    "scaled"), g = low + (a + 1) / 2 * (high - low); ``"log"``, g = low * (high /
+    low)^((a + 1) / 2), so equal action steps are equal gain ratios, as gains are tuned
+    (needs every low > 0). The paper's PID ki of 0.1 lies within 1.3e-4 of the linear ki
+    box's edge; in a log box [0.1, 800] each decade of ki takes a quarter of the range."""
 
     def __post_init__(self) -> None:
         validate(self, dict.fromkeys(("kp", "ki", "kd"), Range(ge=0)))
         for name in ("kp", "ki", "kd"):
             lo, hi = getattr(self, name)
             require(self, name, lo < hi, "(low, high) with 0 <= low < high < inf")
+            if self.scale == "log":
+                require(self, name, lo > 0, "(low, high) with 0 < low for scale 'log'")
+
+    @cached_property
+    def _log_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(log low, log high - log low), (18,) each (scale "log")."""
+        lo = np.log(self.low)
+        return lo, np.log(self.high) - lo
+
+    def to_gains(self, action: np.ndarray) -> np.ndarray:
+        """(18,) gains of (18,) actions in [-1, 1] (no checks: see gains_from_action)."""
+        u = (action + 1.0) / 2.0
+        if self.scale == "log":
+            lo, span = self._log_bounds
+            return np.exp(lo + u * span)
+        return self.low + u * (self.high - self.low)
+
+    def to_action(self, gains: np.ndarray) -> np.ndarray:
+        """(18,) actions of (18,) gains in the box: the inverse of :meth:`to_gains`."""
+        if self.scale == "log":
+            lo, span = self._log_bounds
+            u = (np.log(gains) - lo) / span
+        else:
+            u = (gains - self.low) / (self.high - self.low)
+        return np.clip(2.0 * u - 1.0, -1.0, 1.0)
 
     @cached_property
     def low(self) -> np.ndarray:
@@ -97,7 +128,8 @@ def gains_from_action(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The one place normalised actions become gains: a in [-1, 1]^18 -> (kp, ki, kd), (6,) each.
 
-    Affine per component: g = low + (a + 1) / 2 * (high - low); order kp1..6, ki1..6, kd1..6.
+    Affine per component, g = low + (a + 1) / 2 * (high - low), or logarithmic (``box.scale``,
+    :meth:`GainBox.to_gains`); order kp1..6, ki1..6, kd1..6.
     Raises ParameterError (a ValueError) for a wrong shape, a non-finite value or a value outside [-1, 1].
     """
     try:
@@ -112,7 +144,7 @@ def gains_from_action(
     if worst > 1.0 + 1e-6:
         raise ParameterError(f"action components must lie in [-1, 1]; max |a| = {worst:.6g}")
     a = np.clip(a, -1.0, 1.0)  # only float32 rounding beyond 1 reaches here
-    g = box.low + (a + 1.0) / 2.0 * (box.high - box.low)
+    g = box.to_gains(a)
     return g[:6], g[6:12], g[12:]
 
 
@@ -123,7 +155,7 @@ def action_from_gains(kp: ArrayLike, ki: ArrayLike, kd: ArrayLike, box: GainBox)
         raise ParameterError(
             f"gains {g.tolist()} lie outside the box [{box.low.tolist()}, {box.high.tolist()}]"
         )
-    return np.clip(2.0 * (g - box.low) / (box.high - box.low) - 1.0, -1.0, 1.0)
+    return box.to_action(np.clip(g, box.low, box.high))
 
 
 @dataclass(frozen=True)
@@ -170,6 +202,15 @@ class RewardConfig:
     cylinder's peak relative to its PID peak, which is the bar's measure (every cylinder
     at least 20 % below). A sum over cylinders (``k_peak``) instead trades one cylinder's
     peak for the others'."""
+    peak_floor_m: float = 0.0
+    """Floor of the running peaks of ``k_peak`` and ``k_worst_peak``, weighted m (0: none):
+    m_i starts at ``max(peak_floor_m, |w_i e_i(reset)|)``, so only a peak beyond the floor
+    is paid for (a hinge), and an episode's ``k_peak`` sum is ``-k_peak * sum_i max(0,
+    max_t |w_i e_i(t)| - peak_floor_m)`` (for a reset error below the floor). With the
+    ``--reward-weights pid`` weights every cylinder's PID peak is ``sqrt(e_threshold_m2)``
+    (2.83 mm), so a floor of 0.8 of it (2.26 mm) is the 20 % bar: a policy meeting the
+    bar on every cylinder pays nothing, and the part of the motion-start peaks that no
+    gains avoid drops out of the return."""
     error_weights: tuple[float, ...] = (1.0,) * 6
     """Per-cylinder weights w_i: the reward sees w_i e_i instead of e_i (the paper: all 1).
     Weights of 1 / (each cylinder's PID peak error) make the reward care about every
@@ -181,6 +222,7 @@ class RewardConfig:
         ranges = {f.name: coefficient for f in fields(self)}
         ranges.update(e_threshold_m2=threshold, cp_threshold_m2=threshold)
         ranges["error_weights"] = Range(ge=0, le=1e4)
+        ranges["peak_floor_m"] = Range(ge=0, le=1.0)  # weighted m: far beyond any stroke
         validate(self, ranges)
         require(
             self, "error_weights", len(self.error_weights) == 6, "six values (one per cylinder)"
@@ -287,7 +329,8 @@ class StewartPIDEnv(gym.Env):
     ``Box(-1, 1, (18,), float32)``: normalised gains in the order kp1..kp6, ki1..ki6,
     kd1..kd6, mapped affinely (:func:`gains_from_action`, the only place) onto
     kp in [5000, 11000] mA/m, ki in [0, 800] mA/(m s), kd in [0, 400] mA s/m
-    (``gain_box``). Actions outside [-1, 1] raise ValueError; they are not clipped.
+    (``gain_box``; ``GainBox(scale="log")`` maps them logarithmically instead). Actions
+    outside [-1, 1] raise ValueError; they are not clipped.
 
     ## Observation Space
     ``Box(-clip, clip, (24,), float32)``, the paper's 24 values normalised by
@@ -595,7 +638,10 @@ class StewartPIDEnv(gym.Env):
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self._sim = self._starting_simulator()
-        self._peak_m = weighted_abs_error_m(self._sim.error_m, self.reward_config)
+        self._peak_m = np.maximum(
+            weighted_abs_error_m(self._sim.error_m, self.reward_config),
+            self.reward_config.peak_floor_m,
+        )
         self._last_obs = self._observation()
         self._ended = None
         kp, ki, kd = (np.full(6, g) for g in self.warmup_gains)

@@ -40,6 +40,7 @@ from rl.env import (
     ERROR_SCALE_M,
     TRAIN_AGENT_START_S,
     TRAIN_EPISODE_STEPS,
+    GainBox,
     RewardConfig,
     task_kwargs,
 )
@@ -109,6 +110,10 @@ class Args:
     """Learner settings (the paper's Table 2 values: ``DDPGConfig.paper()``)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward coefficients (the paper's by default)."""
+    gain_box: GainBox = field(default_factory=GainBox)
+    """The gains the actions map onto (the paper's box, affinely, by default);
+    ``--gain-box.scale log --gain-box.ki 0.1 800 --gain-box.kd 0.1 400``: the same box
+    from the paper's PID values of ki and kd (0.1) up, mapped logarithmically."""
     initial_gains: tuple[float, float, float] | None = (8000.0, 0.1, 0.1)
     """The untrained policy starts at these (kp, ki, kd) on every cylinder (the paper's PID),
     each normalised action clipped to [-0.98, 0.98] so tanh is not saturated (ki and kd
@@ -175,6 +180,7 @@ def env_kwargs(args: Args) -> dict[str, Any]:
         "obs_scales": {"error_scale_m": scale, "integral_scale_ms": scale},
         **({} if args.controller == "pid" else {"controller": args.controller}),
         **({"privileged_observation": True} if args.privileged_critic else {}),
+        **({} if args.gain_box == GainBox() else {"gain_box": dataclasses.asdict(args.gain_box)}),
     }
 
 
@@ -275,6 +281,11 @@ def check_args(args: Args) -> str | None:
         return f"--select-on must be one of {sorted(SELECTION_RULES)}, got {args.select_on!r}"
     if args.num_envs < 1:
         return f"--num-envs must be >= 1, got {args.num_envs}"
+    if args.gain_box.scale != "linear" and args.num_envs > 1:
+        return (
+            f"--gain-box.scale {args.gain_box.scale} needs --num-envs 1 (the vector env maps "
+            f"gains affinely), got {args.num_envs}"
+        )
     if args.privileged_critic and args.num_envs > 1:
         return (
             f"--privileged-critic needs --num-envs 1 (the vector env lacks it), got {args.num_envs}"

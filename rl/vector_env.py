@@ -125,6 +125,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
                 "a reward peak term (RewardConfig.k_peak or k_worst_peak > 0) is not supported by "
                 "StewartPIDVectorEnv (num_envs > 1); use the single env"
             )
+        if any(e.gain_box.scale != "linear" for e in self.envs):
+            raise ValueError(
+                'GainBox(scale="log") is not supported by StewartPIDVectorEnv (num_envs > 1: '
+                "its kernel maps actions to gains affinely); use the single env"
+            )
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
         for j, e in enumerate(self.envs):

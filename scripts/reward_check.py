@@ -1,7 +1,8 @@
 """Returns and reductions of fixed gains on a case's training task (--reward-weights pid).
 
 Orders fixed gains by the reward and by the metric side by side: whether the stiff corner
-(kp 11000) earns more than the paper's PID, and what ki and kd do to both.
+(kp 11000) earns more than the paper's PID, and what ki and kd do to both (ki from 0.1 to
+100: the return moves by 60 of 30 000, cylinder 5's reduction from +21 to +14 %).
 
 Run: ``python scripts/reward_check.py --case 2``
 """
@@ -18,6 +19,10 @@ from rl.train import Args, make_env, with_pid_reward_weights
 GAINS = [
     (8000, 8, 4),
     (11000, 8, 4),
+    (11000, 0.1, 4),  # ki from the paper's PID value up: cylinder 5 against the return
+    (11000, 1, 4),
+    (11000, 30, 4),
+    (11000, 100, 4),
     (5000, 8, 4),
     (9500, 8, 4),
     (11000, 400, 4),
@@ -42,7 +47,7 @@ def main() -> None:
         red = 1 - ro.max_abs_error_m(start) / base  # from the recording (evaluation env)
         terms = {k: round(float(v.sum())) for k, v in ro.reward_terms.items()}
         print(
-            f"kp {kp:5d} ki {ki:3d} kd {kd:3d}: return {ro.episode_return:8.1f} {terms} "
+            f"kp {kp:5d} ki {ki:5g} kd {kd:3d}: return {ro.episode_return:8.1f} {terms} "
             f"reduction {np.round(red, 3)}"
         )
 

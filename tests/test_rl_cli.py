@@ -225,3 +225,34 @@ def test_train_with_several_plants_and_an_update_ratio_resumes_exactly(tmp_path)
     assert [int(r["global_step"]) for r in rows["straight"]] == [20, 20, 40, 40]
     assert int(rows["straight"][-1]["updates"]) == (40 - 8) // 2 + 1
     assert [r["return"] for r in rows["split"]] == [r["return"] for r in rows["straight"]]
+
+
+LOG_BOX = ["--gain-box.scale", "log", "--gain-box.ki", "0.1", "800", "--gain-box.kd", "0.1", "400"]
+
+
+def test_train_with_a_log_gain_box_ships_it_with_the_policy(tmp_path):
+    """--gain-box reaches the env, the run's config and the policy file: the policy's
+    evaluation env is rebuilt with the log box, whose lower corner is the paper's PID."""
+    from rl.compare import load_policy_env
+    from rl.env import action_from_gains
+
+    run = tmp_path / "run"
+    assert main(["train", *TINY, "--episodes", "2", "--run-dir", str(run), *LOG_BOX]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert config["env_kwargs"]["gain_box"]["scale"] == "log"
+    _, env, _ = load_policy_env(run / "policy.pt")
+    assert env.gain_box.scale == "log" and env.gain_box.ki == (0.1, 800.0)
+    np.testing.assert_allclose(action_from_gains(8000.0, 0.1, 0.1, env.gain_box)[6:], -1.0)
+    plain = tmp_path / "plain"  # the default box is left out of the env's arguments
+    assert main(["train", *TINY, "--episodes", "0", "--run-dir", str(plain)]) == 0
+    assert "gain_box" not in json.loads((plain / "config.json").read_text())["env_kwargs"]
+
+
+def test_train_refuses_a_log_box_it_cannot_run(tmp_path, capsys):
+    argv = ["train", *TINY, "--run-dir", str(tmp_path)]
+    assert main([*argv, *LOG_BOX, "--num-envs", "2"]) == 2
+    assert "--gain-box.scale log needs --num-envs 1" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # tyro: GainBox refuses a log box from ki = 0
+        main([*argv, "--gain-box.scale", "log"])
+    assert "0 < low for scale 'log'" in capsys.readouterr().err
+    assert not (tmp_path / "config.json").exists()

@@ -14,6 +14,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import rl  # noqa: F401  (registers StewartPID-v0)
 from rl.env import (
@@ -26,6 +28,7 @@ from rl.env import (
     gains_from_action,
     reward_terms,
 )
+from rl.vector_env import StewartPIDVectorEnv
 from stewart_pin.simulator import SimulatorConfig
 
 
@@ -227,6 +230,57 @@ def test_step_passes_each_cylinders_gains_and_errors_through():
         np.testing.assert_array_equal(sent, expected)
     np.testing.assert_array_equal(info["error_m"], errors)
     np.testing.assert_array_equal(info["kp"], kp)
+
+
+LOG_BOX = GainBox(ki=(0.1, 800.0), kd=(0.1, 400.0), scale="log")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=18, max_size=18))
+def test_log_box_maps_equal_action_steps_to_equal_gain_ratios(values):
+    """g = low * (high / low)^((a + 1) / 2), against its definition; the inverse maps back."""
+    a = np.array(values)
+    kp, ki, kd = gains_from_action(a, LOG_BOX)
+    u = (a + 1) / 2
+    expected = LOG_BOX.low * (LOG_BOX.high / LOG_BOX.low) ** u
+    np.testing.assert_allclose(np.concatenate([kp, ki, kd]), expected, rtol=1e-12)
+    np.testing.assert_allclose(
+        action_from_gains(kp, ki, kd, LOG_BOX)[[0, 6, 12]], a[[0, 6, 12]], atol=1e-9
+    )
+
+
+def test_log_box_corners_centre_and_refusals():
+    for sign in (-1.0, 1.0):
+        kp, ki, kd = gains_from_action(np.full(18, sign), LOG_BOX)
+        k = 0 if sign < 0 else 1
+        np.testing.assert_allclose(
+            [kp[0], ki[0], kd[0]], [LOG_BOX.kp[k], LOG_BOX.ki[k], LOG_BOX.kd[k]], rtol=1e-12
+        )
+    kp, ki, kd = gains_from_action(np.zeros(18), LOG_BOX)  # the geometric means
+    np.testing.assert_allclose(
+        [kp[0], ki[0], kd[0]], np.sqrt([5000 * 11000, 0.1 * 800, 0.1 * 400]), rtol=1e-12
+    )
+    # the paper's PID is the log box's lower corner in ki and kd
+    np.testing.assert_allclose(action_from_gains(8000.0, 0.1, 0.1, LOG_BOX)[6:], -1.0, atol=1e-12)
+    with pytest.raises(ValueError, match=r"GainBox.ki .* 0 < low for scale 'log'"):
+        GainBox(scale="log")
+    with pytest.raises(ValueError, match="GainBox.scale"):
+        GainBox(scale="decibel")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="outside the box"):
+        action_from_gains(8000.0, 0.0, 0.1, LOG_BOX)
+
+
+def test_env_with_a_log_box_sends_its_gains():
+    e = StewartPIDEnv(case=1, gain_box=LOG_BOX)
+    e._sim = _FakeSimulator(np.full(6, 0.15), np.zeros(6))
+    action = np.linspace(-0.9, 0.8, 18).astype(np.float32)
+    _, _, _, _, info = e.step(action)
+    u = (action.astype(float) + 1) / 2
+    expected = LOG_BOX.low * (LOG_BOX.high / LOG_BOX.low) ** u
+    for sent, part in zip(e._sim.gains, np.split(expected, 3), strict=True):
+        np.testing.assert_allclose(sent, part, rtol=1e-12)
+    with pytest.raises(ValueError, match="scale"):
+        StewartPIDVectorEnv(2, case=1, gain_box=LOG_BOX)
 
 
 def test_reward_never_rises_with_error():

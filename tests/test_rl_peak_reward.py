@@ -15,8 +15,12 @@ from stewart_pin.validation import ParameterError
 WEIGHTS = (1.0, 2.0, 0.5, 1.0, 6.0, 1.5)
 
 
-def _env(k_peak: float = 2e6, k_worst_peak: float = 0.0, **kw) -> StewartPIDEnv:
-    reward = RewardConfig(k_peak=k_peak, k_worst_peak=k_worst_peak, error_weights=WEIGHTS)
+def _env(
+    k_peak: float = 2e6, k_worst_peak: float = 0.0, peak_floor_m: float = 0.0, **kw
+) -> StewartPIDEnv:
+    reward = RewardConfig(
+        k_peak=k_peak, k_worst_peak=k_worst_peak, peak_floor_m=peak_floor_m, error_weights=WEIGHTS
+    )
     return StewartPIDEnv(case=2, duration_s=5.6, agent_start_s=4.8, reward=reward, **kw)
 
 
@@ -79,6 +83,25 @@ def test_worst_peak_terms_sum_to_the_worst_cylinders_peak():
     expected = -3e6 * float(max(peak.max(), start.max()) - start.max())
     assert sum(terms) == pytest.approx(expected, rel=1e-9)
     assert expected < -100 and all(t <= 0 for t in terms)
+
+
+def test_a_peak_floor_pays_only_the_peak_beyond_it():
+    """With a floor between the cylinders' smallest and largest episode peaks: the sum is
+    -k_peak * sum_i max(0, peak_i - max(floor, |w_i e_i(reset)|)), peak_i from the
+    recording; the cylinders whose peak stays below the floor pay nothing."""
+    unfloored = _env(record=True)
+    _random_episode(unfloored, 1, "peak")
+    _, first_peak = _record_peaks(unfloored)
+    floor = float(np.median(first_peak))
+    env = _env(peak_floor_m=floor, record=True)
+    _, _, terms = _random_episode(env, 1, "peak")
+    start, peak = _record_peaks(env)
+    np.testing.assert_array_equal(peak, first_peak)  # the floor changes the reward only
+    paid = np.maximum(peak - np.maximum(floor, start), 0.0)
+    assert np.sum(paid > 0) == 3 and np.all(start < floor)  # three pay, three do not
+    assert sum(terms) == pytest.approx(-2e6 * float(np.sum(paid)), rel=1e-9)
+    with pytest.raises(ParameterError, match="peak_floor_m"):
+        RewardConfig(k_peak=1e6, peak_floor_m=-1e-3)
 
 
 def test_the_peak_term_leaves_the_papers_terms_alone():
