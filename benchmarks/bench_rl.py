@@ -7,6 +7,9 @@ rates are per core and a busy machine slows both sides alike:
 
 * env steps/s of ``StewartPID-v0`` (case 2, from t = 5 s) against the bare simulator
   stepped with the same gains (the env's overhead);
+* env steps/s with ``privileged_observation`` (``--privileged-critic``), its reference
+  preview memoised by time (a second episode: all hits) against the preview recomputed
+  at every step (the inverse kinematics of three poses, as before the memo);
 * env steps/s of ``StewartPIDVectorEnv`` with ``--num-envs`` plants (one compiled call per
   step for all) against the single env: the vector env's speed-up per core;
 * gradient updates/s of the shipped settings (``rl.train.fast_ddpg``: 256 units, batch
@@ -70,13 +73,41 @@ def env_benchmarks(steps: int, num_envs: int, repeat: int) -> dict[str, float]:
         venv.reset(seed=0)
         return lambda: [venv.step(actions) for _ in range(vec_steps)]
 
-    for setup in (single, bare, vector):  # compile and warm caches
+    priv = StewartPIDEnv(case=2, agent_start_s=5.0, privileged_observation=True)
+    priv.reset(seed=0)
+    priv_start = copy.deepcopy(priv)
+    filled = copy.deepcopy(priv_start, dict(memo))
+    for _ in range(steps):  # every agent time of the timed loop visited once
+        filled.step(action)
+    priv_start._preview_memo = (priv_start.trajectory, filled._preview_memo[1])
+
+    def privileged():  # the preview memoised (a second episode's steps: all hits)
+        e = copy.deepcopy(priv_start, dict(memo))
+        return lambda: [e.step(action) for _ in range(steps)]
+
+    def privileged_recomputed():  # the preview computed at every step, as before its memo
+        e = copy.deepcopy(priv_start, dict(memo))
+
+        def run():
+            for _ in range(steps):
+                e._preview_memo = (None, {})
+                e.step(action)
+
+        return run
+
+    setups = {
+        "single": (single, steps),
+        "bare": (bare, steps),
+        "vector": (vector, num_envs * vec_steps),
+        "privileged": (privileged, steps),
+        "privileged recomputed": (privileged_recomputed, steps),
+    }
+    for setup, _ in setups.values():  # compile and warm caches
         setup()()
-    rates: dict[str, list[float]] = {"single": [], "bare": [], "vector": []}
+    rates: dict[str, list[float]] = {k: [] for k in setups}
     for _ in range(repeat):
-        rates["single"].append(steps / _timed(single()))
-        rates["bare"].append(steps / _timed(bare()))
-        rates["vector"].append(num_envs * vec_steps / _timed(vector()))
+        for k, (setup, n) in setups.items():
+            rates[k].append(n / _timed(setup()))
     return {k: max(v) for k, v in rates.items()}
 
 
@@ -147,6 +178,10 @@ def main() -> None:
     print(f"  env / simulator:                          {env['single'] / env['bare']:8.3f}")
     print(f"env steps/s, vector env, {args.num_envs:3d} plants:       {env['vector']:8.1f}")
     print(f"  vector / single env (per core):           {env['vector'] / env['single']:8.2f}")
+    print(f"env steps/s, privileged observation:        {env['privileged']:8.1f}")
+    print(f"  ... preview recomputed every step:        {env['privileged recomputed']:8.1f}")
+    ratio = env["privileged"] / env["privileged recomputed"]
+    print(f"  memoised / recomputed preview:            {ratio:8.2f}")
 
     up = update_benchmarks(args.updates, args.repeat)
     print_updates(up)

@@ -577,6 +577,10 @@ class StewartPIDEnv(gym.Env):
         self._ended: tuple[bool, bool] | None = None  # (terminated, truncated) once over
         self._last_info: dict[str, Any] = {}
         self._peak_m = np.zeros(6)  # running peak |w_i e_i| of the episode (k_peak > 0)
+        self._preview_memo: tuple[Any, dict[tuple[float, float, float], np.ndarray]] = (
+            None,
+            {},
+        )  # _privileged's values by time, for the trajectory they were computed on
         self._viewer: Any = None  # render_mode "human": the meshcat viewer, started on first use
 
     # ------------------------------------------------------------------ simulator access
@@ -623,9 +627,19 @@ class StewartPIDEnv(gym.Env):
         """The reference's displacement change over the next agent step and the one after,
         per leg, in error scales: what the next errors depend on and the paper's 24
         observations do not show (for a critic only, see ``privileged_observation``)."""
-        step = sim.config.agent_step_s
-        ahead = self.trajectory.delta_l(sim.t_s + step * np.arange(3.0))
-        return np.diff(ahead, axis=0).ravel() / self.obs_scales.error_scale_m
+        # memoised per (trajectory, time): every episode visits the same agent times, and
+        # the inverse kinematics of 3 poses cost more than the simulator's step
+        trajectory, memo = self._preview_memo
+        if trajectory is not self.trajectory:
+            self._preview_memo = (self.trajectory, {})
+            memo = self._preview_memo[1]
+        key = (sim.t_s, sim.config.agent_step_s, self.obs_scales.error_scale_m)
+        tail = memo.get(key)
+        if tail is None:
+            step = sim.config.agent_step_s
+            ahead = self.trajectory.delta_l(sim.t_s + step * np.arange(3.0))
+            tail = memo[key] = np.diff(ahead, axis=0).ravel() / self.obs_scales.error_scale_m
+        return tail
 
     def _outside(self, delta_l_m: np.ndarray) -> np.ndarray:
         lo, hi = self.stroke_limits_m

@@ -47,6 +47,37 @@ def test_privileged_tail_is_the_references_next_steps_and_the_head_is_the_papers
     assert np.abs(np.array(tails)).max() > 0.1  # the sinusoid moves: not a zero tail
 
 
+def test_memoised_preview_is_the_direct_one_in_every_episode():
+    """The preview is memoised by time: a second episode's tails (memo hits) equal the
+    first's and the trajectory's inverse kinematics computed directly, bit for bit; a new
+    trajectory starts a new memo."""
+    env = _env(privileged_observation=True)
+
+    def episode(seed):
+        obs, _ = env.reset(seed=seed)
+        tails, times = [obs[OBS_DIM:]], [env.simulator.t_s]
+        for _ in range(12):
+            obs, *_ = env.step(np.zeros(18, np.float32))
+            tails.append(obs[OBS_DIM:])
+            times.append(env.simulator.t_s)
+        return np.array(tails), times
+
+    first, times = episode(0)
+    again, _ = episode(1)
+    np.testing.assert_array_equal(again, first)
+    step, scale = env.simulator.config.agent_step_s, env.obs_scales.error_scale_m
+    for tail, t in zip(first, times, strict=True):
+        ahead = env.trajectory.delta_l(t + step * np.arange(3.0))
+        direct = np.clip(np.diff(ahead, axis=0).ravel() / scale, -10, 10).astype(np.float32)
+        np.testing.assert_array_equal(tail, direct)
+    other = StewartPIDEnv(case=1, duration_s=5.4, agent_start_s=4.8)
+    env.trajectory = other.trajectory  # the memo must not answer for another trajectory
+    obs, _ = env.reset(seed=0)
+    ahead = other.trajectory.delta_l(env.simulator.t_s + step * np.arange(3.0))
+    expected = np.clip(np.diff(ahead, axis=0).ravel() / scale, -10, 10).astype(np.float32)
+    np.testing.assert_array_equal(obs[OBS_DIM:], expected)
+
+
 def test_privileged_env_passes_gymnasiums_checker():
     check_env(_env(privileged_observation=True), skip_render_check=True)
 
