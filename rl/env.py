@@ -626,7 +626,7 @@ class StewartPIDEnv(gym.Env):
     def _privileged(self, sim: Simulator) -> np.ndarray:
         """The reference's displacement change over the next agent step and the one after,
         per leg, in error scales: what the next errors depend on and the paper's 24
-        observations do not show (for a critic only, see ``privileged_observation``)."""
+        observations do not show (see ``privileged_observation``)."""
         # memoised per (trajectory, time): every episode visits the same agent times, and
         # the inverse kinematics of 3 poses cost more than the simulator's step
         trajectory, memo = self._preview_memo

@@ -162,7 +162,8 @@ class Args:
     per leg (``StewartPIDEnv(privileged_observation=True)``: the reference velocity, which
     decides most of the next errors and which the paper's 24 observations lack), the
     actor only the paper's 24 (``--ddpg.actor-inputs 24``), so the trained policy acts on
-    the paper's observation. False: actor and critic see the paper's 24 (the paper)."""
+    the paper's observation (``--ddpg.actor-inputs 36``: the actor sees the preview too, a
+    policy beyond the paper's). False: actor and critic see the paper's 24 (the paper)."""
     controller: Literal["pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"] = "pid"
     """The controller whose PID gains the agent schedules (the env's ``controller``): the
     paper's PID, or the PID around the flow / flow-and-load feedforward."""
