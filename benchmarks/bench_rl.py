@@ -75,11 +75,10 @@ def env_benchmarks(steps: int, num_envs: int, repeat: int) -> dict[str, float]:
 
     priv = StewartPIDEnv(case=2, agent_start_s=5.0, privileged_observation=True)
     priv.reset(seed=0)
+    for _ in range(steps):  # a first episode visits every agent time of the timed loop
+        priv.step(action)
+    priv.reset(seed=0)  # the second starts here, its previews memoised
     priv_start = copy.deepcopy(priv)
-    filled = copy.deepcopy(priv_start, dict(memo))
-    for _ in range(steps):  # every agent time of the timed loop visited once
-        filled.step(action)
-    priv_start._preview_memo = (priv_start.trajectory, filled._preview_memo[1])
 
     def privileged():  # the preview memoised (a second episode's steps: all hits)
         e = copy.deepcopy(priv_start, dict(memo))
