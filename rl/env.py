@@ -627,18 +627,25 @@ class StewartPIDEnv(gym.Env):
         """The reference's displacement change over the next agent step and the one after,
         per leg, in error scales: what the next errors depend on and the paper's 24
         observations do not show (see ``privileged_observation``)."""
+        return self.reference_preview(sim.t_s, sim.config.agent_step_s)
+
+    def reference_preview(self, t_s: float, agent_step_s: float) -> np.ndarray:
+        """(12,) the privileged observation's tail at time ``t_s`` (s), unclipped: the
+        reference ΔL's change from ``t_s`` to ``t_s + agent_step_s`` and on to
+        ``t_s + 2 agent_step_s`` per leg, over ``obs_scales.error_scale_m`` (read-only)."""
         # memoised per (trajectory, time): every episode visits the same agent times, and
         # the inverse kinematics of 3 poses cost more than the simulator's step
         trajectory, memo = self._preview_memo
         if trajectory is not self.trajectory:
             self._preview_memo = (self.trajectory, {})
             memo = self._preview_memo[1]
-        key = (sim.t_s, sim.config.agent_step_s, self.obs_scales.error_scale_m)
+        key = (t_s, agent_step_s, self.obs_scales.error_scale_m)
         tail = memo.get(key)
         if tail is None:
-            step = sim.config.agent_step_s
-            ahead = self.trajectory.delta_l(sim.t_s + step * np.arange(3.0))
-            tail = memo[key] = np.diff(ahead, axis=0).ravel() / self.obs_scales.error_scale_m
+            ahead = self.trajectory.delta_l(t_s + agent_step_s * np.arange(3.0))
+            tail = np.diff(ahead, axis=0).ravel() / self.obs_scales.error_scale_m
+            tail.setflags(write=False)
+            memo[key] = tail
         return tail
 
     def _outside(self, delta_l_m: np.ndarray) -> np.ndarray:

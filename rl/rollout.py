@@ -11,12 +11,15 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from rl.env import StewartPIDEnv, action_from_gains
+
+if TYPE_CHECKING:
+    from rl.vector_env import StewartPIDVectorEnv
 
 
 @dataclass
@@ -117,6 +120,42 @@ def rollout(
         failure=info.get("failure"),
         recording=env.simulator.recording() if env.record and env.simulator else None,
     )
+
+
+def batch_max_abs_error_m(
+    venv: StewartPIDVectorEnv,
+    act: Callable[[np.ndarray], np.ndarray],
+    from_s: float,
+    seed: int | None = 0,
+) -> np.ndarray:
+    """(N, 6) per plant and cylinder, max |e| over the agent-step samples at t >= ``from_s``
+    of one episode of each of ``venv``'s N plants under ``act(obs (N, D)) -> (N, 18)``,
+    every plant reset with ``seed``: what ``rollout(venv.envs[j], act_j, seed)
+    .max_abs_error_m(from_s)`` gives for each (a non-recording env), in one compiled call
+    per step for all and one batched ``act``. ``venv`` must not autoreset; a plant that
+    has ended keeps its last samples."""
+    from gymnasium.vector import AutoresetMode
+
+    if venv.autoreset_mode != AutoresetMode.DISABLED:
+        raise ValueError(
+            f"batch_max_abs_error_m needs a vector env with AutoresetMode.DISABLED, got "
+            f"{venv.autoreset_mode}"
+        )
+    n = venv.num_envs
+    obs, _ = venv.reset(seed=[seed] * n)
+    peak = np.full((n, 6), -np.inf)
+    seen = np.zeros(n, bool)
+    alive = np.ones(n, bool)
+    while alive.any():
+        obs, _, terminated, truncated, info = venv.step(np.asarray(act(obs), np.float32))
+        rows = alive & (info["t_s"] >= from_s - 1e-9)
+        peak[rows] = np.maximum(peak[rows], np.abs(info["error_m"][rows]))
+        seen |= rows
+        alive &= ~(terminated | truncated)
+    if not seen.all():
+        j = int(np.flatnonzero(~seen)[0])
+        raise ValueError(f"plant {j} has no samples at t >= {from_s} s")
+    return peak
 
 
 def fixed_gains_rollout(env: StewartPIDEnv, kp: ArrayLike, ki: ArrayLike, kd: ArrayLike) -> Rollout:

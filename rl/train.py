@@ -282,15 +282,6 @@ def check_args(args: Args) -> str | None:
         return f"--select-on must be one of {sorted(SELECTION_RULES)}, got {args.select_on!r}"
     if args.num_envs < 1:
         return f"--num-envs must be >= 1, got {args.num_envs}"
-    if args.gain_box.scale != "linear" and args.num_envs > 1:
-        return (
-            f"--gain-box.scale {args.gain_box.scale} needs --num-envs 1 (the vector env maps "
-            f"gains affinely), got {args.num_envs}"
-        )
-    if args.privileged_critic and args.num_envs > 1:
-        return (
-            f"--privileged-critic needs --num-envs 1 (the vector env lacks it), got {args.num_envs}"
-        )
     if args.updates_per_step is not None and update_schedule(args.updates_per_step) is None:
         return (
             f"--updates-per-step must be 0, a whole number or 1/k for a whole k, "
@@ -361,7 +352,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         save_policy,
     )
     from rl.ddpg import DDPG, run_episode, run_episodes_vec
-    from rl.rollout import pid_baseline_max_abs_error_m, rollout
+    from rl.rollout import batch_max_abs_error_m, pid_baseline_max_abs_error_m, rollout
     from rl.selection import validation_score
     from stewart_pin.outputs import atomic_write_json, run_output
 
@@ -376,7 +367,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         return 2
     motion_start = eval_env.trajectory.motion_start_s
     baseline = pid_baseline_max_abs_error_m(eval_env, motion_start)  # remembered across runs
-    validation = _validation_envs(args) if args.select_on == "validation" else []
+    validation = _validation_envs(args) if args.select_on == "validation" else None
     if args.reward_weights == "pid":
         args = with_pid_reward_weights(args, baseline)
     config = {
@@ -485,11 +476,10 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         row.update({f"max_abs_error_m_{i + 1}": err[i] for i in range(6)})
         row.update({f"reduction_{i + 1}": red[i] for i in range(6)})
         row["min_reduction"] = float(red.min())
-        if validation:
-            row["val_score"] = validation_score(
-                [rollout(env, agent.policy).max_abs_error_m(motion_start) for env, _ in validation],
-                [pid for _, pid in validation],
-            )
+        if validation is not None:
+            val_venv, val_pids = validation
+            errors = batch_max_abs_error_m(val_venv, agent.policy, motion_start)
+            row["val_score"] = validation_score(list(errors), val_pids)
             writer.add_scalar("eval/val_score", row["val_score"], agent.global_step)
         for i in range(6):
             writer.add_scalar(f"eval/reduction_{i + 1}", red[i], agent.global_step)
@@ -645,17 +635,27 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
     return 130 if interrupted else 0
 
 
-def _validation_envs(args: Args) -> list[tuple[Any, np.ndarray]]:
-    """(env, PID max |e| on it) per validation trajectory of the case (agent-step samples)."""
-    from rl.env import StewartPIDEnv
-    from rl.rollout import pid_baseline_max_abs_error_m
+def _validation_envs(args: Args) -> tuple[Any, list[np.ndarray]]:
+    """The validation trajectories of the case as the plants of one vector env (their
+    policy rollouts run in one compiled call per step, ``batch_max_abs_error_m``), and the
+    PID's max |e| on each (agent-step samples)."""
+    from gymnasium.vector import AutoresetMode
 
-    out = []
-    for traj in args.validation.trajectories(args.case, args.duration_s):
-        env = StewartPIDEnv(**{**env_kwargs(args), "trajectory": traj})
-        pid = pid_baseline_max_abs_error_m(env, traj.motion_start_s)
-        out.append((env, pid))
-    return out
+    from rl.rollout import pid_baseline_max_abs_error_m
+    from rl.vector_env import StewartPIDVectorEnv
+
+    trajectories = args.validation.trajectories(args.case, args.duration_s)
+    venv = StewartPIDVectorEnv(
+        len(trajectories),
+        env_kwargs=[{"trajectory": traj} for traj in trajectories],
+        autoreset_mode=AutoresetMode.DISABLED,
+        **env_kwargs(args),
+    )
+    pids = [
+        pid_baseline_max_abs_error_m(env, traj.motion_start_s)
+        for env, traj in zip(venv.envs, trajectories, strict=True)
+    ]
+    return venv, pids
 
 
 def _config_differences(saved: dict[str, Any], given: dict[str, Any]) -> list[str]:

@@ -7,9 +7,9 @@ computes observations, rewards and terminations as arrays.  The call is
 :func:`stewart_pin.batch_kernels.advance_many_batched` — the plants' RK4 substeps in
 lockstep, each right-hand-side evaluation vectorised across plants (SIMD), the legs'
 dynamics and the controllers per plant as in the single simulator — where every plant's
-air is isothermal (the default), else
-:func:`stewart_pin.step_kernels.advance_many_refreshed` (the single simulator's compiled
-step in a loop over plants).  With ``leg_dynamics="pinocchio"`` (a
+air is isothermal (the default) and the batch has :data:`SIMD_MIN_PLANTS` plants or more
+(``simd``), else :func:`stewart_pin.step_kernels.advance_many_refreshed` (the single
+simulator's compiled step in a loop over plants).  With ``leg_dynamics="pinocchio"`` (a
 :class:`~stewart_pin.simulator.SimulatorConfig` clock the batch shares) the legs'
 dynamics are refreshed by Pinocchio from Python, one call per plant and mechanics period,
 between calls of :func:`stewart_pin.sim_kernels.advance_many`, as the single env does then.
@@ -19,9 +19,11 @@ Observations, rewards, terminations, truncations and infos equal those of N sing
 to 1e-12 (``tests/test_rl_vector_env.py``).
 
 Plants in one batch may differ in trajectory (``case``, ``trajectory``, ``duration_s``,
-``agent_start_s``), reward, observation scales, gain box, stroke limits and plant
-parameters (``simulator_kwargs``: ``actuator``, ``geometry``, ``inertia``), given per plant
-in ``env_kwargs``; they share the simulator's clocks and the observation clip.
+``agent_start_s``), reward, observation scales, gain box (affine or logarithmic), stroke
+limits and plant parameters (``simulator_kwargs``: ``actuator``, ``geometry``,
+``inertia``), given per plant in ``env_kwargs``; they share the simulator's clocks, the
+observation clip and whether the observation carries the reference preview
+(``privileged_observation``). The reward's peak terms are single-env only.
 
 Made by ``gymnasium.make_vec("StewartPID-v0", num_envs=N,
 vectorization_mode="vector_entry_point")`` (and the ``StewartPID-Case*-v0`` ids).
@@ -68,6 +70,13 @@ _CLOCKS = (
 )
 
 
+SIMD_MIN_PLANTS = 10
+"""The smallest batch that ``simd=None`` vectorises across plants: below it the SIMD path
+costs as much or more per plant-step than the loop over plants (one core, case 2, ms per
+plant-step SIMD vs loop: 0.91 vs 0.29 at 2 plants, 0.42 vs 0.24 at 4, 0.23 vs 0.22 at 8,
+0.16 vs 0.24 at 12, 0.13 vs 0.25 at 16; ``python benchmarks/bench_vector_paths.py``)."""
+
+
 class StewartPIDVectorEnv(gym.vector.VectorEnv):
     """N gain-scheduled Stewart platforms, one compiled call per step.
 
@@ -83,6 +92,12 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         dicts, each applied over ``kwargs``.
     autoreset_mode
         ``AutoresetMode.NEXT_STEP`` (default) or ``AutoresetMode.DISABLED``.
+    simd
+        True: the plants' RK4 substeps in lockstep, vectorised across plants
+        (:func:`stewart_pin.batch_kernels.advance_many_batched`), where every plant's air is
+        isothermal; False: plant after plant (the single simulator's compiled step in a
+        loop); None (default): vectorised from :data:`SIMD_MIN_PLANTS` plants on, where it
+        is the faster of the two (``benchmarks/bench_vector_paths.py``).
     **kwargs
         :class:`~rl.env.StewartPIDEnv` arguments shared by all plants.
     """
@@ -95,8 +110,12 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         max_episode_steps: int | None = None,
         env_kwargs: list[dict[str, Any]] | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        simd: bool | None = None,
         **kwargs: Any,
     ) -> None:
+        if simd not in (None, True, False):
+            raise ValueError(f"simd must be True, False or None, got {simd!r}")
+        self._simd_wanted = simd
         if int(num_envs) < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         n = self.num_envs = int(num_envs)
@@ -115,20 +134,10 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         kwargs.pop("render_mode", None)
         self.envs = [StewartPIDEnv(**{**kwargs, **(env_kwargs or [{}] * n)[j]}) for j in range(n)]
         first = self.envs[0]
-        if any(e.privileged_observation for e in self.envs):
-            raise ValueError(
-                "privileged_observation = True is not supported by StewartPIDVectorEnv "
-                "(num_envs > 1); use the single env"
-            )
         if any(e.reward_config.k_peak > 0 or e.reward_config.k_worst_peak > 0 for e in self.envs):
             raise ValueError(
                 "a reward peak term (RewardConfig.k_peak or k_worst_peak > 0) is not supported by "
                 "StewartPIDVectorEnv (num_envs > 1); use the single env"
-            )
-        if any(e.gain_box.scale != "linear" for e in self.envs):
-            raise ValueError(
-                'GainBox(scale="log") is not supported by StewartPIDVectorEnv (num_envs > 1: '
-                "its kernel maps actions to gains affinely); use the single env"
             )
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
@@ -144,6 +153,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         boxes = [e.gain_box for e in self.envs]
         self._gain_low = np.stack([b.low for b in boxes])
         self._gain_span = np.stack([b.high - b.low for b in boxes])
+        # plants whose box maps logarithmically (GainBox.scale "log"): their gains are
+        # their box's own map of the clipped action, as in the single env
+        self._log_boxes = [(j, b) for j, b in enumerate(boxes) if b.scale == "log"]
+        # plants with the privileged observation: its reference preview after the 24
+        self._privileged = [j for j, e in enumerate(self.envs) if e.privileged_observation]
         self._task = pack_task(self.envs)
         self._k_t = self._task[:, T_KT].copy()
         self._clip = float(first.obs_scales.clip)
@@ -164,7 +178,7 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         self._autoreset = np.zeros(n, bool)
         self._ended = np.zeros((n, 2), bool)  # (terminated, truncated) of a finished plant
         self._elapsed = np.zeros(n, np.int64)
-        self._obs = np.zeros((n, 24), np.float32)
+        self._obs = np.zeros((n, first.obs_dim), np.float32)
 
     def _info_views(self, buffer: np.ndarray, failure: np.ndarray) -> dict[str, np.ndarray]:
         """The info keys of :class:`~rl.env.StewartPIDEnv` (same order) as views of
@@ -214,8 +228,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         # "pinocchio", shared by the batch) by Pinocchio from Python between calls
         self._fused = c0.leg_dynamics == "compiled"
         # the plants' RK4 in lockstep, vectorised across plants (stewart_pin.batch_kernels),
-        # where every plant's air is isothermal; else plant after plant
-        self._simd = self._fused and batchable(self._pk)
+        # where every plant's air is isothermal and (simd=None) the batch is large enough
+        # to gain from it; else plant after plant
+        wanted = self._simd_wanted
+        large = n >= SIMD_MIN_PLANTS
+        self._simd = self._fused and batchable(self._pk) and (large if wanted is None else wanted)
         rows = max(len(x._reference) for x in sims)
         self._refs = np.zeros((n, rows, 6))
         self._ref_rows = np.zeros(n, np.int64)
@@ -343,6 +360,8 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
             raise ValueError("actions must be finite")
         if worst > 1.0 + 1e-6:
             raise ValueError(f"action components must lie in [-1, 1]; max |a| = {worst:.6g}")
+        for j, box in self._log_boxes:
+            gains[j] = box.to_gains(np.clip(a[j], -1.0, 1.0))
 
         rewards = np.zeros(n)
         if not (self._autoreset.any() or self._ended.any()):  # every plant steps
@@ -557,6 +576,11 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
                         if self._out[j, c]
                     )
                 )
+        clip = self._clip
+        for j in self._privileged:  # the preview of the plants that stepped without failing
+            if ok[j]:
+                tail = self.envs[j].reference_preview(t[j], self._cfg.agent_step_s)
+                self._obs[j, 24:] = np.clip(tail, -clip, clip)
         for j, why in failure.items():  # the last valid observation, the failure penalty
             self._terms[:, j] = 0.0
             self._terms[REWARD_TERMS.index("over_travel"), j] = -self._k_t[j]

@@ -138,7 +138,7 @@ def test_batched_controllers_and_plants_differ_per_plant():
         }
         for j in range(6)
     ]
-    venv = StewartPIDVectorEnv(6, env_kwargs=plants, agent_start_s=4.0)
+    venv = StewartPIDVectorEnv(6, env_kwargs=plants, agent_start_s=4.0, simd=True)
     venv.reset(seed=0)
     assert venv._simd and sorted(set(venv._modes.tolist())) == [0, 1, 2]
     _random_gains(venv)

@@ -248,10 +248,21 @@ def test_train_with_a_log_gain_box_ships_it_with_the_policy(tmp_path):
     assert "gain_box" not in json.loads((plain / "config.json").read_text())["env_kwargs"]
 
 
-def test_train_refuses_a_log_box_it_cannot_run(tmp_path, capsys):
+def test_train_collects_from_several_plants_with_a_log_box_and_the_preview(tmp_path):
+    """--num-envs 2 with the log box and --privileged-critic (the vector env's own
+    equality with single envs is tests/test_rl_vector_env.py's)."""
+    run = tmp_path / "vec"
+    argv = ["train", *TINY, "--run-dir", str(run), "--episodes", "2", "--num-envs", "2"]
+    assert main([*argv, *LOG_BOX, "--privileged-critic"]) == 0
+    with (run / "progress.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["global_step"]) for r in rows] == [20, 20]
+    kwargs = json.loads((run / "config.json").read_text())["env_kwargs"]
+    assert kwargs["gain_box"]["scale"] == "log" and kwargs["privileged_observation"] is True
+
+
+def test_train_refuses_a_log_box_from_zero(tmp_path, capsys):
     argv = ["train", *TINY, "--run-dir", str(tmp_path)]
-    assert main([*argv, *LOG_BOX, "--num-envs", "2"]) == 2
-    assert "--gain-box.scale log needs --num-envs 1" in capsys.readouterr().err
     with pytest.raises(SystemExit):  # tyro: GainBox refuses a log box from ki = 0
         main([*argv, "--gain-box.scale", "log"])
     assert "0 < low for scale 'log'" in capsys.readouterr().err

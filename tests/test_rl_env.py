@@ -28,7 +28,6 @@ from rl.env import (
     gains_from_action,
     reward_terms,
 )
-from rl.vector_env import StewartPIDVectorEnv
 from stewart_pin.simulator import SimulatorConfig
 
 
@@ -279,8 +278,6 @@ def test_env_with_a_log_box_sends_its_gains():
     expected = LOG_BOX.low * (LOG_BOX.high / LOG_BOX.low) ** u
     for sent, part in zip(e._sim.gains, np.split(expected, 3), strict=True):
         np.testing.assert_allclose(sent, part, rtol=1e-12)
-    with pytest.raises(ValueError, match="scale"):
-        StewartPIDVectorEnv(2, case=1, gain_box=LOG_BOX)
 
 
 def test_reward_never_rises_with_error():

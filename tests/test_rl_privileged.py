@@ -82,14 +82,14 @@ def test_privileged_env_passes_gymnasiums_checker():
     check_env(_env(privileged_observation=True), skip_render_check=True)
 
 
-def test_bad_privileged_flag_and_vector_env_refusal():
+def test_bad_privileged_flag_and_the_vector_env_with_it():
     with pytest.raises(ValueError, match="privileged_observation"):
         _env(privileged_observation="yes")
-    with pytest.raises(ValueError, match="privileged_observation"):
-        StewartPIDVectorEnv(
-            2, case=2, duration_s=5.4, agent_start_s=4.8, privileged_observation=True
-        )
-    assert "--num-envs 1" in check_args(Args(case=2, privileged_critic=True, num_envs=2))
+    venv = StewartPIDVectorEnv(
+        2, case=2, duration_s=5.4, agent_start_s=4.8, privileged_observation=True
+    )
+    assert venv.single_observation_space.shape == (OBS_DIM + PRIVILEGED_DIM,)
+    assert check_args(Args(case=2, privileged_critic=True, num_envs=2)) is None
     assert env_kwargs(Args(case=2, privileged_critic=True))["privileged_observation"] is True
     assert "privileged_observation" not in env_kwargs(Args(case=2))
 

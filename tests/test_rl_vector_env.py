@@ -60,14 +60,18 @@ def run_singles(actions: np.ndarray, seeds: list[int]):
     return np.stack(rows), np.array(rewards), np.array(terms), np.array(truncs)
 
 
-def test_vector_env_equals_single_envs_to_1e_12():
+@pytest.mark.parametrize("simd", [True, False])
+def test_vector_env_equals_single_envs_to_1e_12(simd):
     n_steps = 60
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1, 1, (n_steps, len(PLANTS), 18)).astype(np.float32)
     seeds = [3, 1, 4, 1]
     obs_s, rew_s, term_s, trunc_s = run_singles(actions, seeds)
-    venv = StewartPIDVectorEnv(len(PLANTS), max_episode_steps=MAX_STEPS, env_kwargs=PLANTS)
+    venv = StewartPIDVectorEnv(
+        len(PLANTS), max_episode_steps=MAX_STEPS, env_kwargs=PLANTS, simd=simd
+    )
     obs, _ = venv.reset(seed=seeds)
+    assert venv._simd is simd
     rows, rewards, terms, truncs = [obs], [], [], []
     for a in actions:
         o, r, te, tr, info = venv.step(a)
@@ -82,6 +86,59 @@ def test_vector_env_equals_single_envs_to_1e_12():
     # the batch exercised termination, the trajectory's end and the time limit
     assert term_s[:, 2].any() and trunc_s[:, 3].any() and trunc_s[:, 0].any()
     assert set(info) >= {"t_s", "_t_s", "error_m", "reward/position", "kp", "failure"}
+
+
+def test_privileged_observation_and_log_boxes_equal_single_envs_to_1e_12():
+    """The reference preview after the 24 observations (every plant) and a logarithmic
+    gain box (plants 0 and 2, one of them another box): observations, rewards and the
+    gains sent equal N single envs'."""
+    from rl.env import GainBox
+
+    log_a = GainBox(ki=(0.1, 800.0), kd=(0.1, 400.0), scale="log")
+    log_b = GainBox(kp=(6000.0, 10000.0), ki=(1.0, 100.0), kd=(0.5, 50.0), scale="log")
+    plants = [
+        {**PLANTS[0], "gain_box": log_a},
+        PLANTS[1],
+        {**PLANTS[2], "gain_box": log_b},
+        PLANTS[3],
+    ]
+    n_steps = 40
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (n_steps, len(plants), 18)).astype(np.float32)
+    seeds = [0, 1, 2, 3]
+    singles = [
+        gym.make(ENV_ID, max_episode_steps=MAX_STEPS, privileged_observation=True, **kw)
+        for kw in plants
+    ]
+    venv = StewartPIDVectorEnv(
+        len(plants),
+        max_episode_steps=MAX_STEPS,
+        env_kwargs=plants,
+        autoreset_mode=AutoresetMode.DISABLED,
+        privileged_observation=True,
+    )
+    assert venv.single_observation_space.shape == (36,)
+    obs, _ = venv.reset(seed=seeds)
+    single_obs = [e.reset(seed=s)[0] for e, s in zip(singles, seeds, strict=True)]
+    np.testing.assert_array_equal(obs, np.stack(single_obs))
+    ended = [False] * len(plants)
+    checked = 0
+    for a in actions:
+        o, r, te, tr, info = venv.step(a)
+        for j, e in enumerate(singles):
+            if ended[j]:
+                continue
+            oj, rj, tej, trj, ij = e.step(a[j])
+            np.testing.assert_allclose(o[j], oj, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(r[j], rj, rtol=1e-12, atol=1e-9)
+            assert (te[j], tr[j]) == (tej, trj)
+            for k in ("kp", "ki", "kd"):
+                np.testing.assert_allclose(info[k][j], ij[k], rtol=1e-12)
+            ended[j] = tej or trj
+            checked += 1
+    assert checked > 60 and ended[2]
+    # the preview moved: the motion start lies inside plants 0 and 1's episodes
+    assert np.ptp(o[:, 24:]) > 0
 
 
 def test_make_vec_returns_it_with_gymnasium_semantics():
@@ -117,7 +174,18 @@ def test_disabled_autoreset_keeps_a_finished_plant_finished():
     assert truncated3.tolist() == [False, True]
 
 
+def test_the_default_path_by_batch_size():
+    from rl.vector_env import SIMD_MIN_PLANTS
+
+    for n, simd in ((SIMD_MIN_PLANTS - 1, False), (SIMD_MIN_PLANTS, True)):
+        venv = StewartPIDVectorEnv(n, case=2, agent_start_s=5.0, duration_s=5.02)
+        venv.reset(seed=0)
+        assert venv._simd is simd
+
+
 def test_bad_input_is_named():
+    with pytest.raises(ValueError, match="simd must be True, False or None, got 'yes'"):
+        StewartPIDVectorEnv(2, case=1, simd="yes")
     venv = StewartPIDVectorEnv(2, case=1)
     with pytest.raises(RuntimeError, match="reset"):
         venv.step(np.zeros((2, 18)))

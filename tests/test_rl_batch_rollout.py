@@ -1,0 +1,62 @@
+"""batch_max_abs_error_m: N plants' policy rollouts in one vector env equal N single rollouts
+(to the float32 rounding of the observations the policy sees)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from rl.env import GainBox, StewartPIDEnv
+from rl.rollout import batch_max_abs_error_m, rollout
+from rl.vector_env import StewartPIDVectorEnv
+from stewart_pin.trajectories import sine_family
+
+LOG_BOX = GainBox(ki=(0.1, 800.0), kd=(0.1, 400.0), scale="log")
+SETTINGS = {
+    "case": 2,
+    "duration_s": 5.6,
+    "agent_start_s": 4.8,
+    "privileged_observation": True,
+    "gain_box": LOG_BOX,
+}
+
+
+def _policy(obs: np.ndarray) -> np.ndarray:
+    """A fixed nonlinear map, row by row (no BLAS: a batch row equals a single call)."""
+    w = np.random.default_rng(7).normal(0.0, 0.3, (36, 18))
+    return np.tanh((np.asarray(obs, float)[..., :, None] * w).sum(axis=-2) - 0.2)
+
+
+def test_batch_equals_single_rollouts():
+    trajectories = [sine_family(2, s, duration_s=5.6) for s in (1000, 1001, 1002)]
+    from_s = 5.0
+    venv = StewartPIDVectorEnv(
+        3,
+        env_kwargs=[{"trajectory": t} for t in trajectories],
+        autoreset_mode=AutoresetMode.DISABLED,
+        **SETTINGS,
+    )
+    batch = batch_max_abs_error_m(venv, _policy, from_s)
+    singles = [
+        rollout(StewartPIDEnv(**{**SETTINGS, "trajectory": t}), _policy).max_abs_error_m(from_s)
+        for t in trajectories
+    ]
+    assert batch.shape == (3, 6) and np.all(batch > 0)
+    # the batch's states equal the single envs' to 1e-12 (tests/test_rl_vector_env.py), but
+    # the policy sees float32 observations: a last-place difference of a state can round
+    # an observation one float32 step apart (6e-8), and the policy's action with it
+    np.testing.assert_allclose(batch, np.stack(singles), rtol=1e-7, atol=0.0)
+    # the trajectories differ, and so do their errors
+    assert np.ptp(batch, axis=0).min() > 0
+    # a second call starts from the same reset: the same result
+    np.testing.assert_array_equal(batch_max_abs_error_m(venv, _policy, from_s), batch)
+
+
+def test_batch_rollout_needs_a_vector_env_without_autoreset():
+    venv = StewartPIDVectorEnv(2, **SETTINGS)
+    with pytest.raises(ValueError, match="AutoresetMode.DISABLED"):
+        batch_max_abs_error_m(venv, _policy, 5.0)
+    ended = StewartPIDVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED, **SETTINGS)
+    with pytest.raises(ValueError, match=r"plant 0 has no samples at t >= 9.0 s"):
+        batch_max_abs_error_m(ended, _policy, 9.0)
