@@ -282,6 +282,11 @@ def check_args(args: Args) -> str | None:
         return f"--select-on must be one of {sorted(SELECTION_RULES)}, got {args.select_on!r}"
     if args.num_envs < 1:
         return f"--num-envs must be >= 1, got {args.num_envs}"
+    if args.num_envs > 1 and (args.reward.k_peak > 0 or args.reward.k_worst_peak > 0):
+        return (
+            "--reward.k-peak and --reward.k-worst-peak need --num-envs 1 (the vector env "
+            f"samples errors at the agent steps only), got {args.num_envs}"
+        )
     if args.updates_per_step is not None and update_schedule(args.updates_per_step) is None:
         return (
             f"--updates-per-step must be 0, a whole number or 1/k for a whole k, "
