@@ -211,6 +211,18 @@ class RewardConfig:
     (2.83 mm), so a floor of 0.8 of it (2.26 mm) is the 20 % bar: a policy meeting the
     bar on every cylinder pays nothing, and the part of the motion-start peaks that no
     gains avoid drops out of the return."""
+    k_excess: float = 0.0
+    """Weight of the excess penalty, 1/m (the paper: none, 0): each step pays
+    ``-k_excess * sum_i max(0, p_i - excess_level_m)``, p_i the largest |w_i e_i| within
+    the step on the simulator's 1 ms record grid (as for ``k_peak``). A hinge at a level:
+    with ``excess_level_m`` at the 20 % bar (0.8 of the weighted PID peak; with the
+    ``--reward-weights pid`` weights every cylinder's is ``0.8 * sqrt(e_threshold_m2)``,
+    2.26 mm) a step pays nothing unless some cylinder's error rises above the bar inside
+    it, and a spike between two agent samples is paid for, for as long as it lasts. Unlike
+    the running-peak terms it depends on the step alone (Markov without the peaks in the
+    observation), so every excursion above the level pays, not only a new maximum."""
+    excess_level_m: float = 0.0
+    """The level of ``k_excess``, weighted m."""
     error_weights: tuple[float, ...] = (1.0,) * 6
     """Per-cylinder weights w_i: the reward sees w_i e_i instead of e_i (the paper: all 1).
     Weights of 1 / (each cylinder's PID peak error) make the reward care about every
@@ -223,6 +235,7 @@ class RewardConfig:
         ranges.update(e_threshold_m2=threshold, cp_threshold_m2=threshold)
         ranges["error_weights"] = Range(ge=0, le=1e4)
         ranges["peak_floor_m"] = Range(ge=0, le=1.0)  # weighted m: far beyond any stroke
+        ranges["excess_level_m"] = Range(ge=0, le=1.0)
         validate(self, ranges)
         require(
             self, "error_weights", len(self.error_weights) == 6, "six values (one per cylinder)"
@@ -249,12 +262,15 @@ def reward_terms(
     done: bool,
     cfg: RewardConfig,
     peaks_m: tuple[np.ndarray, np.ndarray] | None = None,
+    step_peak_m: np.ndarray | None = None,
 ) -> dict[str, float]:
     """The four reward terms for six position errors (m); their sum is the step reward.
     ``peaks_m``: each cylinder's running peak weighted error before and after this step,
     m (None: unchanged). With ``cfg.k_peak > 0`` a term "peak", ``-k_peak * sum(after -
     before)``; with ``cfg.k_worst_peak > 0`` a term "worst_peak", ``-k_worst_peak *
-    (max(after) - max(before))``."""
+    (max(after) - max(before))``. ``step_peak_m``: each cylinder's largest weighted |e|
+    within the step, m (None: none above any level); with ``cfg.k_excess > 0`` a term
+    "excess", ``-k_excess * sum(max(0, step_peak_m - excess_level_m))``."""
     error_m = np.asarray(error_m, dtype=float) * np.asarray(cfg.error_weights)
     e2 = error_m**2
     coupling = np.abs(error_m[_PAIRS[0]] * error_m[_PAIRS[1]])
@@ -274,6 +290,9 @@ def reward_terms(
             terms["peak"] = -cfg.k_peak * float(np.sum(after - before))
         if cfg.k_worst_peak > 0:
             terms["worst_peak"] = -cfg.k_worst_peak * float(np.max(after) - np.max(before))
+    if cfg.k_excess > 0:
+        above = 0.0 if step_peak_m is None else np.maximum(step_peak_m - cfg.excess_level_m, 0.0)
+        terms["excess"] = -cfg.k_excess * float(np.sum(above))
     return terms
 
 
@@ -590,7 +609,8 @@ class StewartPIDEnv(gym.Env):
         sim = Simulator(
             self.trajectory, record=self.record, controller=self.controller, **self.simulator_kwargs
         )
-        sim.track_step_peak = self._peak_term  # the peak terms see spikes between samples
+        # the peak and excess terms see spikes between samples
+        sim.track_step_peak = self._peak_term or self.reward_config.k_excess > 0
         return sim
 
     def _starting_simulator(self) -> Simulator:
@@ -688,12 +708,14 @@ class StewartPIDEnv(gym.Env):
             failure = str(exc)
         if failure is None:
             done = bool(np.any(self._outside(sim.delta_l_m)))
-            peaks = None
-            if self._peak_term:
+            peaks = now = None
+            if sim.track_step_peak:
                 now = weighted_abs_error_m(sim.step_peak_abs_error_m, self.reward_config)
+            if self._peak_term:
+                assert now is not None
                 peaks = (self._peak_m, np.maximum(self._peak_m, now))
                 self._peak_m = peaks[1]
-            terms = reward_terms(sim.error_m, done, self.reward_config, peaks)
+            terms = reward_terms(sim.error_m, done, self.reward_config, peaks, now)
             self._last_obs = self._observation()
         else:
             done = True
@@ -785,13 +807,14 @@ class StewartPIDEnv(gym.Env):
 
     @property
     def _reward_terms(self) -> tuple[str, ...]:
-        """The reward's terms in this env: REWARD_TERMS, then "peak" and "worst_peak" where
-        their weights are > 0."""
+        """The reward's terms in this env: REWARD_TERMS, then "peak", "worst_peak" and
+        "excess" where their weights are > 0."""
         c = self.reward_config
         return (
             REWARD_TERMS
             + (("peak",) if c.k_peak > 0 else ())
             + (("worst_peak",) if c.k_worst_peak > 0 else ())
+            + (("excess",) if c.k_excess > 0 else ())
         )
 
     @property

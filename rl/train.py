@@ -282,10 +282,11 @@ def check_args(args: Args) -> str | None:
         return f"--select-on must be one of {sorted(SELECTION_RULES)}, got {args.select_on!r}"
     if args.num_envs < 1:
         return f"--num-envs must be >= 1, got {args.num_envs}"
-    if args.num_envs > 1 and (args.reward.k_peak > 0 or args.reward.k_worst_peak > 0):
+    r = args.reward
+    if args.num_envs > 1 and (r.k_peak > 0 or r.k_worst_peak > 0 or r.k_excess > 0):
         return (
-            "--reward.k-peak and --reward.k-worst-peak need --num-envs 1 (the vector env "
-            f"samples errors at the agent steps only), got {args.num_envs}"
+            "--reward.k-peak, --reward.k-worst-peak and --reward.k-excess need --num-envs 1 "
+            f"(the vector env samples errors at the agent steps only), got {args.num_envs}"
         )
     if args.updates_per_step is not None and update_schedule(args.updates_per_step) is None:
         return (

@@ -23,7 +23,7 @@ Plants in one batch may differ in trajectory (``case``, ``trajectory``, ``durati
 limits and plant parameters (``simulator_kwargs``: ``actuator``, ``geometry``,
 ``inertia``), given per plant in ``env_kwargs``; they share the simulator's clocks, the
 observation clip and whether the observation carries the reference preview
-(``privileged_observation``). The reward's peak terms are single-env only.
+(``privileged_observation``). The reward's peak and excess terms are single-env only.
 
 Made by ``gymnasium.make_vec("StewartPID-v0", num_envs=N,
 vectorization_mode="vector_entry_point")`` (and the ``StewartPID-Case*-v0`` ids).
@@ -134,10 +134,13 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         kwargs.pop("render_mode", None)
         self.envs = [StewartPIDEnv(**{**kwargs, **(env_kwargs or [{}] * n)[j]}) for j in range(n)]
         first = self.envs[0]
-        if any(e.reward_config.k_peak > 0 or e.reward_config.k_worst_peak > 0 for e in self.envs):
+        if any(
+            c.k_peak > 0 or c.k_worst_peak > 0 or c.k_excess > 0
+            for c in (e.reward_config for e in self.envs)
+        ):
             raise ValueError(
-                "a reward peak term (RewardConfig.k_peak or k_worst_peak > 0) is not supported by "
-                "StewartPIDVectorEnv (num_envs > 1); use the single env"
+                "a reward term on the 1 ms grid (RewardConfig.k_peak, k_worst_peak or k_excess "
+                "> 0) is not supported by StewartPIDVectorEnv (num_envs > 1); use the single env"
             )
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space

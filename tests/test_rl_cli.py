@@ -264,7 +264,9 @@ def test_train_collects_from_several_plants_with_a_log_box_and_the_preview(tmp_p
 def test_train_refuses_peak_terms_with_several_plants(tmp_path, capsys):
     argv = ["train", *TINY, "--run-dir", str(tmp_path), "--num-envs", "2"]
     assert main([*argv, "--reward.k-peak", "1e6"]) == 2
-    assert "--reward.k-peak and --reward.k-worst-peak need --num-envs 1" in capsys.readouterr().err
+    assert (
+        "--reward.k-worst-peak and --reward.k-excess need --num-envs 1" in capsys.readouterr().err
+    )
     assert not (tmp_path / "config.json").exists()
 
 

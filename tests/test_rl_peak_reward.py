@@ -1,6 +1,6 @@
 """The reward's running-peak terms (RewardConfig.k_peak, k_worst_peak): their telescoping
 sums against the episode's peak errors computed from the infos, the privileged running
-peaks, refusals."""
+peaks, refusals; the excess term (k_excess) against the recording, step by step."""
 
 from __future__ import annotations
 
@@ -104,6 +104,33 @@ def test_a_peak_floor_pays_only_the_peak_beyond_it():
         RewardConfig(k_peak=1e6, peak_floor_m=-1e-3)
 
 
+def test_excess_terms_are_the_steps_peaks_above_the_level():
+    """RewardConfig.k_excess: each step's "excess" is -k * sum_i max(0, p_i - level), p_i
+    the largest |w_i e_i| of the step from the 1 ms recording (and the step's end sample);
+    a level between the cylinders' peaks makes some steps pay and others not."""
+    level = 1.2e-3
+    reward = RewardConfig(k_excess=3e5, excess_level_m=level, error_weights=WEIGHTS)
+    env = StewartPIDEnv(case=2, duration_s=5.6, agent_start_s=4.8, reward=reward, record=True)
+    info, errors, terms = _random_episode(env, 4, "excess")
+    assert info["reward/excess"] == 0.0
+    rec = env.simulator.recording()
+    weighted = np.abs(rec.error_m) * WEIGHTS
+    step_s = env.simulator.config.agent_step_s
+    expected = []
+    for k in range(len(terms)):
+        t0, t1 = env.agent_start_s + k * step_s, env.agent_start_s + (k + 1) * step_s
+        inside = (rec.t_s > t0 + 1e-9) & (rec.t_s <= t1 + 1e-9)
+        peak = np.maximum(weighted[inside].max(axis=0), errors[k + 1])
+        expected.append(-3e5 * float(np.sum(np.maximum(peak - level, 0.0))))
+    np.testing.assert_allclose(terms, expected, rtol=1e-9, atol=1e-9)
+    paying = np.array(terms) < 0
+    assert paying.any() and not paying.all()
+    with pytest.raises(ParameterError, match="excess_level_m"):
+        RewardConfig(k_excess=1e5, excess_level_m=-1e-3)
+    with pytest.raises(ValueError, match="k_excess"):
+        StewartPIDVectorEnv(2, case=2, duration_s=5.6, agent_start_s=4.8, reward=reward)
+
+
 def test_the_peak_term_leaves_the_papers_terms_alone():
     """The paper's four terms are those of the env without the term, action for action."""
     plain, peak = _env(k_peak=0.0), _env()
@@ -145,5 +172,5 @@ def test_peak_term_refusals():
     with pytest.raises(ParameterError, match="k_worst_peak"):
         RewardConfig(k_worst_peak=-1.0)
     for reward in (RewardConfig(k_peak=1e6), RewardConfig(k_worst_peak=1e6)):
-        with pytest.raises(ValueError, match="k_peak or k_worst_peak"):
+        with pytest.raises(ValueError, match="k_peak, k_worst_peak or k_excess"):
             StewartPIDVectorEnv(2, case=2, duration_s=5.6, agent_start_s=4.8, reward=reward)
