@@ -40,7 +40,7 @@ def main() -> None:
     from rl.ddpg import DDPG
     from rl.env import GainBox
     from rl.rollout import batch_max_abs_error_m, rollout
-    from rl.train import Args, _validation_envs, make_env
+    from rl.train import Args, ValidationRollouts, make_env
 
     # the case-2 recipe of the agent guide: privileged preview (also the actor's), log box
     targs = Args(
@@ -51,7 +51,8 @@ def main() -> None:
     targs = dataclasses.replace(targs, ddpg=dataclasses.replace(targs.ddpg, actor_inputs=36))
     eval_env = make_env(targs, evaluation=True)
     start = eval_env.trajectory.motion_start_s
-    venv, _ = _validation_envs(targs)
+    venv = ValidationRollouts(targs).venv
+    assert venv is not None  # the recipe has no 1 ms-grid reward term
     agent = DDPG(eval_env.observation_space, eval_env.action_space, targs.ddpg)
 
     def batched() -> np.ndarray:

@@ -44,7 +44,7 @@ def phases(case: int) -> list[tuple[str, float]]:
 
     from rl.ddpg import DDPG
     from rl.rollout import baseline_cache_dir, pid_baseline_max_abs_error_m
-    from rl.train import Args, _validation_envs, make_env
+    from rl.train import Args, ValidationRollouts, make_env
 
     mark("imports (torch, package, tensorboard)")
     args = Args(case=case)
@@ -52,7 +52,7 @@ def phases(case: int) -> list[tuple[str, float]]:
     start = eval_env.trajectory.motion_start_s
     pid_baseline_max_abs_error_m(eval_env, start)
     mark(f"eval env + PID baseline (numba kernels loaded; remembered in {baseline_cache_dir()})")
-    _validation_envs(args)
+    ValidationRollouts(args)
     mark(f"validation set: {len(args.validation.seeds)} trajectories, envs, PID rollouts")
     env = make_env(args)
     env.reset(seed=0)

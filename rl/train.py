@@ -26,6 +26,7 @@ import shlex
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -358,7 +359,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         save_policy,
     )
     from rl.ddpg import DDPG, run_episode, run_episodes_vec
-    from rl.rollout import batch_max_abs_error_m, pid_baseline_max_abs_error_m, rollout
+    from rl.rollout import pid_baseline_max_abs_error_m, rollout
     from rl.selection import validation_score
     from stewart_pin.outputs import atomic_write_json, run_output
 
@@ -373,7 +374,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         return 2
     motion_start = eval_env.trajectory.motion_start_s
     baseline = pid_baseline_max_abs_error_m(eval_env, motion_start)  # remembered across runs
-    validation = _validation_envs(args) if args.select_on == "validation" else None
+    validation = ValidationRollouts(args) if args.select_on == "validation" else None
     if args.reward_weights == "pid":
         args = with_pid_reward_weights(args, baseline)
     config = {
@@ -483,9 +484,10 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         row.update({f"reduction_{i + 1}": red[i] for i in range(6)})
         row["min_reduction"] = float(red.min())
         if validation is not None:
-            val_venv, val_pids = validation
-            errors = batch_max_abs_error_m(val_venv, agent.policy, motion_start)
-            row["val_score"] = validation_score(list(errors), val_pids)
+            row["val_score"] = validation_score(
+                validation.max_abs_error_m(agent.policy, motion_start),
+                validation.pid_max_abs_error_m,
+            )
             writer.add_scalar("eval/val_score", row["val_score"], agent.global_step)
         for i in range(6):
             writer.add_scalar(f"eval/reduction_{i + 1}", red[i], agent.global_step)
@@ -641,27 +643,50 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
     return 130 if interrupted else 0
 
 
-def _validation_envs(args: Args) -> tuple[Any, list[np.ndarray]]:
-    """The validation trajectories of the case as the plants of one vector env (their
-    policy rollouts run in one compiled call per step, ``batch_max_abs_error_m``), and the
-    PID's max |e| on each (agent-step samples)."""
-    from gymnasium.vector import AutoresetMode
+class ValidationRollouts:
+    """The validation trajectories of a run (``args.validation``) and the paper PID's max
+    |e| on each (agent-step samples), with the policy rollouts the ``validation`` rule
+    scores. The rollouts run as the plants of one vector env (``batch_max_abs_error_m``:
+    one compiled call and one batched policy call per step for all) where the env's
+    settings allow it, else one single env after another (the reward's 1 ms-grid terms,
+    ``k_peak``, ``k_worst_peak``, ``k_excess``, are single-env only)."""
 
-    from rl.rollout import pid_baseline_max_abs_error_m
-    from rl.vector_env import StewartPIDVectorEnv
+    def __init__(self, args: Args) -> None:
+        from gymnasium.vector import AutoresetMode
 
-    trajectories = args.validation.trajectories(args.case, args.duration_s)
-    venv = StewartPIDVectorEnv(
-        len(trajectories),
-        env_kwargs=[{"trajectory": traj} for traj in trajectories],
-        autoreset_mode=AutoresetMode.DISABLED,
-        **env_kwargs(args),
-    )
-    pids = [
-        pid_baseline_max_abs_error_m(env, traj.motion_start_s)
-        for env, traj in zip(venv.envs, trajectories, strict=True)
-    ]
-    return venv, pids
+        from rl.env import StewartPIDEnv
+        from rl.rollout import pid_baseline_max_abs_error_m
+        from rl.vector_env import StewartPIDVectorEnv
+
+        trajectories = args.validation.trajectories(args.case, args.duration_s)
+        r = args.reward
+        self.venv: StewartPIDVectorEnv | None = None
+        if r.k_peak > 0 or r.k_worst_peak > 0 or r.k_excess > 0:
+            self.envs = [
+                StewartPIDEnv(**{**env_kwargs(args), "trajectory": t}) for t in trajectories
+            ]
+        else:
+            self.venv = StewartPIDVectorEnv(
+                len(trajectories),
+                env_kwargs=[{"trajectory": traj} for traj in trajectories],
+                autoreset_mode=AutoresetMode.DISABLED,
+                **env_kwargs(args),
+            )
+            self.envs = self.venv.envs
+        self.pid_max_abs_error_m = [
+            pid_baseline_max_abs_error_m(env, traj.motion_start_s)
+            for env, traj in zip(self.envs, trajectories, strict=True)
+        ]
+
+    def max_abs_error_m(
+        self, act: Callable[[np.ndarray], np.ndarray], from_s: float
+    ) -> list[np.ndarray]:
+        """Per validation trajectory, max |e| at t >= ``from_s`` under ``act`` (6,) m."""
+        from rl.rollout import batch_max_abs_error_m, rollout
+
+        if self.venv is not None:
+            return list(batch_max_abs_error_m(self.venv, act, from_s))
+        return [rollout(env, act).max_abs_error_m(from_s) for env in self.envs]
 
 
 def _config_differences(saved: dict[str, Any], given: dict[str, Any]) -> list[str]:

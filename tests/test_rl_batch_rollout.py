@@ -60,3 +60,22 @@ def test_batch_rollout_needs_a_vector_env_without_autoreset():
     ended = StewartPIDVectorEnv(2, autoreset_mode=AutoresetMode.DISABLED, **SETTINGS)
     with pytest.raises(ValueError, match=r"plant 0 has no samples at t >= 9.0 s"):
         batch_max_abs_error_m(ended, _policy, 9.0)
+
+
+def test_validation_rollouts_batched_or_one_by_one_agree():
+    """rl.train.ValidationRollouts: the vector env where the settings allow it, single envs
+    with a 1 ms-grid reward term (the reward does not change the plant's errors)."""
+    import dataclasses
+
+    from rl.env import RewardConfig
+    from rl.train import Args, ValidationRollouts
+
+    args = Args(case=2, duration_s=5.6, agent_start_s=4.8, privileged_critic=True, gain_box=LOG_BOX)
+    batched = ValidationRollouts(args)
+    excess = RewardConfig(k_excess=1e5, excess_level_m=2e-3)
+    single = ValidationRollouts(dataclasses.replace(args, reward=excess))
+    assert batched.venv is not None and single.venv is None and len(single.envs) == 3
+    np.testing.assert_allclose(batched.pid_max_abs_error_m, single.pid_max_abs_error_m, rtol=1e-12)
+    np.testing.assert_allclose(
+        batched.max_abs_error_m(_policy, 5.0), single.max_abs_error_m(_policy, 5.0), rtol=1e-7
+    )

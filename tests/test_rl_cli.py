@@ -261,6 +261,15 @@ def test_train_collects_from_several_plants_with_a_log_box_and_the_preview(tmp_p
     assert kwargs["gain_box"]["scale"] == "log" and kwargs["privileged_observation"] is True
 
 
+def test_train_with_an_excess_term_evaluates_on_single_validation_envs(tmp_path):
+    run = tmp_path / "run"
+    extra = ["--reward.k-excess", "1e5", "--reward.excess-level-m", "2e-3"]
+    assert main(["train", *TINY, "--episodes", "2", "--run-dir", str(run), *extra]) == 0
+    with (run / "eval.csv").open() as f:
+        (row,) = list(csv.DictReader(f))
+    assert np.isfinite(float(row["val_score"]))
+
+
 def test_train_refuses_peak_terms_with_several_plants(tmp_path, capsys):
     argv = ["train", *TINY, "--run-dir", str(tmp_path), "--num-envs", "2"]
     assert main([*argv, "--reward.k-peak", "1e6"]) == 2
