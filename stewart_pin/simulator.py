@@ -306,6 +306,7 @@ class Simulator:
         self._block_s = min(c.pid_period_s, c.mechanics_period_s, c.agent_step_s)
         self._substeps = _whole(self._block_s / c.substep_s, "block / substep")
         self._rec_every = _whole(c.record_period_s / c.substep_s, "record / substep")
+        self._record_on_pid_grid = c.record_period_s == c.pid_period_s
         self._pid_every = _whole(c.pid_period_s / self._block_s, "pid / block")
         self._mech_every = _whole(c.mechanics_period_s / self._block_s, "mechanics / block")
         self._blocks_per_step = _whole(c.agent_step_s / self._block_s, "agent step / block")
@@ -613,7 +614,15 @@ class Simulator:
                 self._plat,
                 self._leg0,
             )[0]
-            err = np.abs(self.trajectory.delta_l(t) - dl).max(axis=0)
+            # the reference at the record times: rows of the PID's table where the two
+            # grids coincide (the default: the same times, so the same values), else the
+            # trajectory's inverse kinematics there
+            last = k0 + rows
+            if self._record_on_pid_grid and last < len(self._reference):
+                reference = self._reference[k0 + 1 : last + 1]
+            else:
+                reference = self.trajectory.delta_l(t)
+            err = np.abs(reference - dl).max(axis=0)
             np.maximum(self.step_peak_abs_error_m, err, out=self.step_peak_abs_error_m)
 
     def _scipy_blocks(self, gains, n_blocks, out, cur) -> int:

@@ -10,11 +10,18 @@ from stewart_pin.simulator import Simulator, SimulatorConfig
 from stewart_pin.trajectories import paper_case
 
 
-@pytest.mark.parametrize("leg_dynamics", ["compiled", "pinocchio"])
-def test_step_peak_is_the_recordings_max_over_the_step(leg_dynamics):
+@pytest.mark.parametrize(
+    "leg_dynamics, record_period_s",
+    [("compiled", 1e-3), ("pinocchio", 1e-3), ("compiled", 2e-3)],
+    ids=["compiled", "pinocchio", "record-grid-off-the-pid-grid"],
+)
+def test_step_peak_is_the_recordings_max_over_the_step(leg_dynamics, record_period_s):
+    """The reference at the record times: the PID's table where the grids coincide (the
+    default), the trajectory's inverse kinematics where they do not."""
     traj = paper_case(2, 5.3)
-    config = SimulatorConfig(leg_dynamics=leg_dynamics)
+    config = SimulatorConfig(leg_dynamics=leg_dynamics, record_period_s=record_period_s)
     tracked = Simulator(traj, record=True, config=config)
+    assert tracked._record_on_pid_grid is (record_period_s == config.pid_period_s)
     plain = Simulator(traj, record=False, config=config)
     tracked.track_step_peak = True
     tracked.reset()
