@@ -12,6 +12,9 @@ rates are per core and a busy machine slows both sides alike:
   at every step (the inverse kinematics of three poses, as before the memo);
 * env steps/s of ``StewartPIDVectorEnv`` with ``--num-envs`` plants (one compiled call per
   step for all) against the single env: the vector env's speed-up per core;
+* env steps/s with a reward term on the simulator's 1 ms grid (``--reward.k-excess``:
+  each step's peak error), its reference at the record times read from the PID's table
+  against the inverse kinematics of every record time (as before the table was used);
 * gradient updates/s of the shipped settings (``rl.train.fast_ddpg``: 256 units, batch
   128, Adam, BN, per-parameter clipping) with the fused update, against the same
   settings with :func:`rl.ddpg.unfused_update` (the update before this change); the
@@ -30,6 +33,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import time
+from functools import partial
 
 import numpy as np
 import torch
@@ -46,7 +50,7 @@ def _timed(fn) -> float:
 def env_benchmarks(steps: int, num_envs: int, repeat: int) -> dict[str, float]:
     import copy
 
-    from rl.env import StewartPIDEnv, action_from_gains
+    from rl.env import RewardConfig, StewartPIDEnv, action_from_gains
     from rl.vector_env import StewartPIDVectorEnv
 
     env = StewartPIDEnv(case=2, agent_start_s=5.0)
@@ -94,8 +98,20 @@ def env_benchmarks(steps: int, num_envs: int, repeat: int) -> dict[str, float]:
 
         return run
 
+    excess = StewartPIDEnv(
+        case=2, agent_start_s=5.0, reward=RewardConfig(k_excess=1e5, excess_level_m=2.26e-3)
+    )
+    excess.reset(seed=0)
+
+    def excess_term(table: bool = True):  # a 1 ms-grid reward term: the step's peak error
+        e = copy.deepcopy(excess, dict(memo))
+        e._sim._record_on_pid_grid = table  # False: the reference by inverse kinematics
+        return lambda: [e.step(action) for _ in range(steps)]
+
     setups = {
         "single": (single, steps),
+        "excess": (excess_term, steps),
+        "excess recomputed": (partial(excess_term, False), steps),
         "bare": (bare, steps),
         "vector": (vector, num_envs * vec_steps),
         "privileged": (privileged, steps),
@@ -181,6 +197,10 @@ def main() -> None:
     print(f"  ... preview recomputed every step:        {env['privileged recomputed']:8.1f}")
     ratio = env["privileged"] / env["privileged recomputed"]
     print(f"  memoised / recomputed preview:            {ratio:8.2f}")
+    print(f"env steps/s, --reward.k-excess (1 ms grid): {env['excess']:8.1f}")
+    print(f"  ... reference by inverse kinematics:      {env['excess recomputed']:8.1f}")
+    ratio = env["excess"] / env["excess recomputed"]
+    print(f"  PID-table / recomputed reference:         {ratio:8.2f}")
 
     up = update_benchmarks(args.updates, args.repeat)
     print_updates(up)

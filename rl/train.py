@@ -648,8 +648,11 @@ class ValidationRollouts:
     |e| on each (agent-step samples), with the policy rollouts the ``validation`` rule
     scores. The rollouts run as the plants of one vector env (``batch_max_abs_error_m``:
     one compiled call and one batched policy call per step for all) where the env's
-    settings allow it, else one single env after another (the reward's 1 ms-grid terms,
-    ``k_peak``, ``k_worst_peak``, ``k_excess``, are single-env only)."""
+    settings allow it, else one single env after another (the running-peak terms
+    ``k_peak`` and ``k_worst_peak``, single-env only, put the running peaks into the
+    privileged observation). The excess term (``k_excess``) is left out of these envs'
+    reward: the errors and observations do not depend on the reward, and only the
+    errors are scored."""
 
     def __init__(self, args: Args) -> None:
         from gymnasium.vector import AutoresetMode
@@ -660,17 +663,16 @@ class ValidationRollouts:
 
         trajectories = args.validation.trajectories(args.case, args.duration_s)
         r = args.reward
+        kwargs = env_kwargs(dataclasses.replace(args, reward=dataclasses.replace(r, k_excess=0.0)))
         self.venv: StewartPIDVectorEnv | None = None
-        if r.k_peak > 0 or r.k_worst_peak > 0 or r.k_excess > 0:
-            self.envs = [
-                StewartPIDEnv(**{**env_kwargs(args), "trajectory": t}) for t in trajectories
-            ]
+        if r.k_peak > 0 or r.k_worst_peak > 0:
+            self.envs = [StewartPIDEnv(**{**kwargs, "trajectory": t}) for t in trajectories]
         else:
             self.venv = StewartPIDVectorEnv(
                 len(trajectories),
                 env_kwargs=[{"trajectory": traj} for traj in trajectories],
                 autoreset_mode=AutoresetMode.DISABLED,
-                **env_kwargs(args),
+                **kwargs,
             )
             self.envs = self.venv.envs
         self.pid_max_abs_error_m = [

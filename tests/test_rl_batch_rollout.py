@@ -23,9 +23,10 @@ SETTINGS = {
 
 
 def _policy(obs: np.ndarray) -> np.ndarray:
-    """A fixed nonlinear map, row by row (no BLAS: a batch row equals a single call)."""
+    """A fixed nonlinear map of the first 36 observations (as an actor with
+    ``actor_inputs=36``), row by row (no BLAS: a batch row equals a single call)."""
     w = np.random.default_rng(7).normal(0.0, 0.3, (36, 18))
-    return np.tanh((np.asarray(obs, float)[..., :, None] * w).sum(axis=-2) - 0.2)
+    return np.tanh((np.asarray(obs, float)[..., :36, None] * w).sum(axis=-2) - 0.2)
 
 
 def test_batch_equals_single_rollouts():
@@ -63,18 +64,20 @@ def test_batch_rollout_needs_a_vector_env_without_autoreset():
 
 
 def test_validation_rollouts_batched_or_one_by_one_agree():
-    """rl.train.ValidationRollouts: the vector env where the settings allow it, single envs
-    with a 1 ms-grid reward term (the reward does not change the plant's errors)."""
+    """rl.train.ValidationRollouts: the vector env where the settings allow it (the excess
+    term left out), single envs with a running-peak term (its peaks are in the privileged
+    observation); the errors agree (the reward does not change the plant's errors)."""
     import dataclasses
 
     from rl.env import RewardConfig
     from rl.train import Args, ValidationRollouts
 
     args = Args(case=2, duration_s=5.6, agent_start_s=4.8, privileged_critic=True, gain_box=LOG_BOX)
-    batched = ValidationRollouts(args)
     excess = RewardConfig(k_excess=1e5, excess_level_m=2e-3)
-    single = ValidationRollouts(dataclasses.replace(args, reward=excess))
+    batched = ValidationRollouts(dataclasses.replace(args, reward=excess))
+    single = ValidationRollouts(dataclasses.replace(args, reward=RewardConfig(k_peak=1e5)))
     assert batched.venv is not None and single.venv is None and len(single.envs) == 3
+    assert all(e.reward_config.k_excess == 0 for e in batched.envs)
     np.testing.assert_allclose(batched.pid_max_abs_error_m, single.pid_max_abs_error_m, rtol=1e-12)
     np.testing.assert_allclose(
         batched.max_abs_error_m(_policy, 5.0), single.max_abs_error_m(_policy, 5.0), rtol=1e-7
