@@ -4,12 +4,13 @@ Orders fixed gains by the reward and by the metric side by side: whether the sti
 (kp 11000) earns more than the paper's PID, and what ki and kd do to both (ki from 0.1 to
 100: the return moves by 60 of 30 000, cylinder 5's reduction from +21 to +14 %).
 
-Run: ``python scripts/reward_check.py --case 2``
+Run: ``python scripts/reward_check.py --case 2 [--k-excess 1e5 --excess-level-m 2.26e-3]``
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 
@@ -34,8 +35,21 @@ GAINS = [
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--case", type=int, default=2)
-    case = p.parse_args().case
+    p.add_argument(
+        "--k-excess", type=float, default=0.0, help="RewardConfig.k_excess (1/m; 0: none)"
+    )
+    p.add_argument(
+        "--excess-level-m", type=float, default=2.26e-3, help="RewardConfig.excess_level_m"
+    )
+    opts = p.parse_args()
+    case = opts.case
     args = Args(case=case, reward_weights="pid")
+    args = dataclasses.replace(
+        args,
+        reward=dataclasses.replace(
+            args.reward, k_excess=opts.k_excess, excess_level_m=opts.excess_level_m
+        ),
+    )
     env = make_env(args, evaluation=True)
     start = env.trajectory.motion_start_s
     base = pid_baseline_max_abs_error_m(env, start)
