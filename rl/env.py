@@ -579,6 +579,8 @@ class StewartPIDEnv(gym.Env):
             )
         self.privileged_observation = bool(privileged_observation)
         self._peak_term = self.reward_config.k_peak > 0 or self.reward_config.k_worst_peak > 0
+        # the peak and excess terms see the simulator's spikes between agent samples
+        self._track_step_peak = self._peak_term or self.reward_config.k_excess > 0
         self.obs_dim = OBS_DIM + (
             PRIVILEGED_DIM + (PEAK_DIM if self._peak_term else 0)
             if self.privileged_observation
@@ -609,8 +611,7 @@ class StewartPIDEnv(gym.Env):
         sim = Simulator(
             self.trajectory, record=self.record, controller=self.controller, **self.simulator_kwargs
         )
-        # the peak and excess terms see spikes between samples
-        sim.track_step_peak = self._peak_term or self.reward_config.k_excess > 0
+        sim.track_step_peak = self._track_step_peak
         return sim
 
     def _starting_simulator(self) -> Simulator:
@@ -709,7 +710,7 @@ class StewartPIDEnv(gym.Env):
         if failure is None:
             done = bool(np.any(self._outside(sim.delta_l_m)))
             peaks = now = None
-            if sim.track_step_peak:
+            if self._track_step_peak:
                 now = weighted_abs_error_m(sim.step_peak_abs_error_m, self.reward_config)
             if self._peak_term:
                 assert now is not None

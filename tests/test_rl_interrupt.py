@@ -51,6 +51,10 @@ class WriteLog:
         real = outputs._atomic_file
 
         def counting(path):
+            if Path(path).name.startswith("pid-baseline-"):
+                # the remembered PID baselines (rl.rollout): a cache outside the run, written
+                # or not by whichever test computed a baseline first; not the run's files
+                return real(path)
             self.names.append(Path(path).name)
             if len(self.names) == self.at:
                 raise self.error()
