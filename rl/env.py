@@ -228,6 +228,18 @@ class RewardConfig:
     Weights of 1 / (each cylinder's PID peak error) make the reward care about every
     cylinder's error relative to its own baseline, as the per-cylinder bars do."""
 
+    @property
+    def running_peaks(self) -> bool:
+        """Whether a running-peak term (``k_peak``, ``k_worst_peak``) is on: the env then
+        keeps each episode's running peaks (and the privileged observation carries them)."""
+        return self.k_peak > 0 or self.k_worst_peak > 0
+
+    @property
+    def step_peaks(self) -> bool:
+        """Whether a term needs each step's peak error on the 1 ms grid (the running-peak
+        terms and ``k_excess``): single-env only, the vector env samples the agent steps."""
+        return self.running_peaks or self.k_excess > 0
+
     def __post_init__(self) -> None:
         # bounded so that every reward stays finite for any error a stroke allows
         coefficient, threshold = Range(ge=0, le=1e12), Range(ge=0, le=1.0)
@@ -284,7 +296,7 @@ def reward_terms(
         ),
         "over_travel": float(-cfg.k_t * float(done)),
     }
-    if cfg.k_peak > 0 or cfg.k_worst_peak > 0:  # (the paper's reward allocates nothing here)
+    if cfg.running_peaks:  # (the paper's reward allocates nothing here)
         before, after = (np.zeros(6), np.zeros(6)) if peaks_m is None else peaks_m
         if cfg.k_peak > 0:
             terms["peak"] = -cfg.k_peak * float(np.sum(after - before))
@@ -578,9 +590,9 @@ class StewartPIDEnv(gym.Env):
                 f"privileged_observation = {privileged_observation!r} must be True or False"
             )
         self.privileged_observation = bool(privileged_observation)
-        self._peak_term = self.reward_config.k_peak > 0 or self.reward_config.k_worst_peak > 0
+        self._peak_term = self.reward_config.running_peaks
         # the peak and excess terms see the simulator's spikes between agent samples
-        self._track_step_peak = self._peak_term or self.reward_config.k_excess > 0
+        self._track_step_peak = self.reward_config.step_peaks
         self.obs_dim = OBS_DIM + (
             PRIVILEGED_DIM + (PEAK_DIM if self._peak_term else 0)
             if self.privileged_observation

@@ -283,8 +283,7 @@ def check_args(args: Args) -> str | None:
         return f"--select-on must be one of {sorted(SELECTION_RULES)}, got {args.select_on!r}"
     if args.num_envs < 1:
         return f"--num-envs must be >= 1, got {args.num_envs}"
-    r = args.reward
-    if args.num_envs > 1 and (r.k_peak > 0 or r.k_worst_peak > 0 or r.k_excess > 0):
+    if args.num_envs > 1 and args.reward.step_peaks:
         return (
             "--reward.k-peak, --reward.k-worst-peak and --reward.k-excess need --num-envs 1 "
             f"(the vector env samples errors at the agent steps only), got {args.num_envs}"
@@ -665,7 +664,7 @@ class ValidationRollouts:
         r = args.reward
         kwargs = env_kwargs(dataclasses.replace(args, reward=dataclasses.replace(r, k_excess=0.0)))
         self.venv: StewartPIDVectorEnv | None = None
-        if r.k_peak > 0 or r.k_worst_peak > 0:
+        if r.running_peaks:
             self.envs = [StewartPIDEnv(**{**kwargs, "trajectory": t}) for t in trajectories]
         else:
             self.venv = StewartPIDVectorEnv(

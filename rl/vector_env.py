@@ -134,10 +134,7 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         kwargs.pop("render_mode", None)
         self.envs = [StewartPIDEnv(**{**kwargs, **(env_kwargs or [{}] * n)[j]}) for j in range(n)]
         first = self.envs[0]
-        if any(
-            c.k_peak > 0 or c.k_worst_peak > 0 or c.k_excess > 0
-            for c in (e.reward_config for e in self.envs)
-        ):
+        if any(e.reward_config.step_peaks for e in self.envs):
             raise ValueError(
                 "a reward term on the 1 ms grid (RewardConfig.k_peak, k_worst_peak or k_excess "
                 "> 0) is not supported by StewartPIDVectorEnv (num_envs > 1); use the single env"
