@@ -137,8 +137,14 @@ class ExperimentSpec:
     """Name of the trajectory set that selection uses (kind 'sines')."""
     test: str = "test"
     """Name of the test trajectory set (reported, never selected on)."""
+    recipe: str | None = None
+    """The training recipe the [train] table starts from (``rl/recipes``: a shipped name
+    such as ``bar-case2-v1``, a TOML file's path, or ``"default"``: each case's default
+    recipe, ``rl.recipes.DEFAULT_RECIPES``); None: ``rl.train.Args``'s dataclass defaults
+    (the ``fast-v1`` recipe)."""
     train: dict[str, Any] = field(default_factory=dict)
-    """Settings of ``stewart-pin train`` (its Args fields; tables for ddpg, reward, ...)."""
+    """Settings of ``stewart-pin train`` over the recipe (its Args fields; tables for ddpg,
+    reward, ...: the same table as a recipe's [train])."""
     search: dict[str, Any] = field(default_factory=dict)
     """Settings of the best-fixed-gains search (rl.search.SearchConfig fields)."""
     trajectory_sets: dict[str, TrajectorySet] = field(default_factory=dict)
@@ -267,7 +273,16 @@ class ExperimentSpec:
         owned = sorted(set(self.train) & set(SWEEP_OWNED_TRAIN_KEYS))
         if owned:
             raise SpecError(f"[train] may not set {owned}: the sweep sets them per run")
-        base = _replace(Args(), self.train, "train")
+        base = Args()
+        if self.recipe is not None:
+            from rl.recipes import RecipeError
+            from rl.train import recipe_args
+
+            try:
+                base = recipe_args(case, None if self.recipe == "default" else self.recipe)
+            except RecipeError as exc:
+                raise SpecError(f"recipe = {self.recipe!r}: {exc}") from None
+        base = _replace(base, self.train, "train")
         vset = self.trajectory_sets[self.validation]
         return dataclasses.replace(
             base,
@@ -350,27 +365,11 @@ def check_env_controllers(names: list[str]) -> None:
 
 # ---------------------------------------------------------------------- loading
 def _replace(obj: Any, overrides: dict[str, Any], where: str) -> Any:
-    """``obj`` (a dataclass) with ``overrides`` applied, nested tables into nested dataclasses."""
-    if not isinstance(overrides, dict):
-        raise SpecError(f"[{where}] must be a table, got {overrides!r}")
-    fields = {f.name: f for f in dataclasses.fields(obj)}
-    changes = {}
-    for key, value in overrides.items():
-        if key not in fields:
-            raise SpecError(f"[{where}] has no key {key!r}; keys: {sorted(fields)}")
-        current = getattr(obj, key)
-        if dataclasses.is_dataclass(current) and isinstance(value, dict):
-            changes[key] = _replace(current, value, f"{where}.{key}")
-        elif isinstance(current, tuple) or isinstance(value, list):
-            changes[key] = tuple(value) if isinstance(value, list | tuple) else value
-        elif isinstance(current, Path) or fields[key].type in ("Path", "Path | None"):
-            changes[key] = Path(value)
-        else:
-            changes[key] = value
-    try:
-        return dataclasses.replace(obj, **changes)
-    except (TypeError, ValueError) as exc:
-        raise SpecError(f"[{where}]: {exc}") from None
+    """``obj`` (a dataclass) with ``overrides`` applied, nested tables into nested
+    dataclasses, every key and value type checked (``rl.recipes.apply_table``)."""
+    from rl.recipes import apply_table
+
+    return apply_table(obj, overrides, where, error=SpecError)
 
 
 def _check_keys(table: dict[str, Any], allowed: set[str], where: str) -> None:
@@ -386,8 +385,12 @@ def spec_from_dict(data: dict[str, Any], source: str = "") -> ExperimentSpec:
     if "name" not in data:
         raise SpecError("the spec needs a name")
     kwargs: dict[str, Any] = {}
-    for key in ("name", "selection", "validation", "test"):
+    for key in ("name", "selection", "validation", "test", "recipe"):
         if key in data:
+            if key == "recipe" and not isinstance(data[key], str):
+                raise SpecError(
+                    f"recipe must be a string (a recipe's name or path), got {data[key]!r}"
+                )
             kwargs[key] = data[key]
     for key in ("cases", "seeds", "controllers"):
         if key in data:

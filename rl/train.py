@@ -168,6 +168,11 @@ class Args:
     controller: Literal["pid", "pid+ff", "pid+ff+load", "pid+ff+load+preview"] = "pid"
     """The controller whose PID gains the agent schedules (the env's ``controller``): the
     paper's PID, or the PID around the flow / flow-and-load feedforward."""
+    config: str | None = None
+    """The recipe the other defaults come from (``rl/recipes/NAME-vK.toml`` by name, or a
+    TOML file's path; flags override its fields). None on the command line: the case's
+    default recipe (``rl.recipes.DEFAULT_RECIPES``); in the Python API, Args() is the
+    dataclass defaults (the ``fast-v1`` recipe) and ``rl.train.recipe_args`` applies one."""
 
 
 def env_kwargs(args: Args) -> dict[str, Any]:
@@ -307,9 +312,161 @@ def update_schedule(ratio: float) -> tuple[int, int] | None:
     return None
 
 
+RECIPE_OWNED_KEYS = ("case", "seed", "run_dir", "policy_out", "config")
+"""``Args`` fields a recipe may not set: they say which run, not how to train."""
+
+
+def recipe_args(case: int, config: str | None) -> Args:
+    """``Args`` of ``case`` under the recipe ``config`` (a shipped name or a TOML path;
+    None: the case's default, ``rl.recipes.DEFAULT_RECIPES``), before any flag."""
+    from rl.recipes import RecipeError, apply_table, default_recipe, load_recipe
+
+    name = config if config is not None else default_recipe(case)
+    recipe = load_recipe(name)
+    owned = sorted(set(recipe.train) & set(RECIPE_OWNED_KEYS))
+    if owned:
+        raise RecipeError(f"recipe {recipe.name}: [train] may not set {owned} (give them as flags)")
+    return apply_table(Args(case=case, config=recipe.name), recipe.train, f"{recipe.name}: [train]")
+
+
+def recipe_record(config: str | None) -> dict[str, Any] | None:
+    """What config.json records of the recipe ``config`` (name, version, digest), or None."""
+    from rl.recipes import load_recipe
+
+    return None if config is None else load_recipe(config).to_dict()
+
+
+def _preparse(argv: list[str]) -> tuple[int, str | None]:
+    """--case and --config from the command line (they choose the defaults of the rest)."""
+    import argparse
+
+    p = argparse.ArgumentParser(add_help=False)
+    p.add_argument("--case", default=str(Args.case))
+    p.add_argument("--config", default=None)
+    known, _ = p.parse_known_args(argv)
+    try:
+        case = int(known.case)
+    except ValueError:  # tyro names the bad --case
+        case = Args.case
+    return case, known.config
+
+
+def parse_args(argv: list[str]) -> Args:
+    """The command line's ``Args``: the recipe (``--config``, else the case's default)
+    under the flags. Raises ``rl.recipes.RecipeError`` for a bad recipe and exits
+    (tyro) for a bad flag."""
+    case, config = _preparse(argv)
+    base = recipe_args(case, config) if case in (1, 2) else Args(case=case)
+    return tyro.cli(Args, args=argv, default=base)
+
+
 def main(argv: list[str]) -> int:
-    args = tyro.cli(Args, args=argv)
+    from rl.recipes import RecipeError
+    from stewart_pin.outputs import fail
+
+    if "--help-all" in argv:
+        argv = [a for a in argv if a != "--help-all"] + ["--help"]
+    elif "-h" in argv or "--help" in argv:
+        print(grouped_help(*_preparse(argv)))
+        return 0
+    try:
+        args = parse_args(argv)
+    except (RecipeError, OSError) as exc:
+        return fail("train", exc)
     return train(args, command="stewart-pin train " + shlex.join(argv))
+
+
+HELP_GROUPS: dict[str, tuple[str, ...]] = {
+    "task": ("case", "duration_s", "agent_start_s", "episode_steps", "controller", "error_scale_m"),
+    "agent": (
+        "config",
+        "seed",
+        "privileged_critic",
+        "initial_gains",
+        "updates_per_step",
+        "num_envs",
+        "torch_threads",
+    ),
+    "reward": ("reward_weights",),
+    "budget and selection": ("episodes", "max_wall_s", "eval_every", "select_on"),
+    "output": ("run_dir", "policy_out", "save_replay", "quiet"),
+}
+"""The options ``stewart-pin train --help`` shows, by group (``--help-all``: every option)."""
+
+
+def grouped_help(case: int, config: str | None) -> str:
+    """The short help: each group's options with their values under the recipe in force,
+    the nested settings as one line per table (``--help-all`` lists every option)."""
+    import textwrap
+    import typing
+
+    from rl.recipes import DEFAULT_RECIPES, shipped_recipes
+
+    try:
+        base = recipe_args(case if case in (1, 2) else 1, config)
+    except ValueError:
+        base = Args()
+    docs = _field_docs()
+    intro = (
+        "Train the DDPG-PID agent (Kong et al. 2025) on one of the paper's cases. The "
+        "defaults are a recipe (rl/recipes/*.toml; "
+        + ", ".join(f"case {c}: {n}" for c, n in DEFAULT_RECIPES.items())
+        + f"); --config picks another ({', '.join(shipped_recipes())}, or a TOML file) and "
+        f"flags override its fields. The values shown are {base.config}'s."
+    )
+    lines = ["usage: stewart-pin train [--case N] [--config RECIPE] [OPTIONS]", ""]
+    lines += textwrap.wrap(intro, 88)
+    hints = typing.get_type_hints(Args)
+    for group, names in HELP_GROUPS.items():
+        lines += ["", f"{group}:"]
+        for name in names:
+            flag = "--" + name.replace("_", "-")
+            value = getattr(base, name)
+            lines.append(f"  {flag} {_metavar(hints[name])}  (now: {value})")
+            lines += textwrap.wrap(
+                docs.get(name, ""), 88, initial_indent=" " * 6, subsequent_indent=" " * 6
+            )
+        if group == "agent":
+            lines.append("  --ddpg.*  learner settings (network, optimiser, TD3, replay, noise)")
+        if group == "reward":
+            lines.append("  --reward.*  reward coefficients (the paper's terms, the excess term)")
+            lines.append("  --gain-box.*  the gains the actions map onto (range, linear or log)")
+            lines.append("  --validation.*  the validation trajectories selection scores on")
+    lines += ["", "stewart-pin train --help-all: every option, with its documentation."]
+    return "\n".join(lines)
+
+
+def _metavar(hint: Any) -> str:
+    """A short value placeholder for an Args field's type (choices for a Literal)."""
+    import types
+    import typing
+
+    origin = typing.get_origin(hint)
+    if origin is typing.Literal:
+        return "{" + ",".join(str(a) for a in typing.get_args(hint)) + "}"
+    if origin in (typing.Union, types.UnionType):
+        opts = [_metavar(a) for a in typing.get_args(hint) if a is not type(None)]
+        return "|".join(opts) + "|None"
+    if origin is tuple:
+        return " ".join(_metavar(a) for a in typing.get_args(hint))
+    return {int: "INT", float: "FLOAT", str: "STR", bool: "BOOL", Path: "PATH"}.get(hint, "X")
+
+
+def _field_docs() -> dict[str, str]:
+    """Each Args field's first docstring sentence (the attribute docstrings tyro reads)."""
+    import ast
+    import inspect
+
+    tree = ast.parse(inspect.getsource(Args))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    out: dict[str, str] = {}
+    for node, nxt in zip(body, body[1:], strict=False):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            if isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant):
+                text = " ".join(str(nxt.value.value).split()).replace("``", "")
+                first = text.split(". ")[0].rstrip(".") + "."
+                out[node.target.id] = first if len(first) <= 180 else first[:177] + "..."
+    return out
 
 
 SHIPPED_FILES = ("policy.pt", "config.json", "progress.csv", "eval.csv")
@@ -381,6 +538,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs(args),
         "args": args_to_dict(args),
+        "recipe": recipe_record(args.config),
     }
     env = make_env(args)
     venv = None

@@ -11,6 +11,10 @@ import pytest
 from stewart_pin.cli import main
 
 TINY = [
+    # the CLI's mechanics on the plain learner (the fast-v1 recipe: Args' dataclass
+    # defaults); the default recipes have their own tests (tests/test_rl_recipes.py)
+    "--config",
+    "fast-v1",
     "--case",
     "2",
     "--episode-steps",
