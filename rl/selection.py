@@ -6,7 +6,9 @@ Two rules, both kept so a report can say which one it used:
     Score = the mean, over the validation trajectories (seeded sums of sines around the
     case, :func:`stewart_pin.trajectories.sine_family`, disjoint from every trajectory a
     result is reported on), of the worst-cylinder reduction of the maximum error (t >= the
-    motion start) against the paper's PID (8000, 0.1, 0.1) on the same trajectory. The
+    motion start, on the 1 ms record grid as the test metric by default:
+    ``ValidationSet.grid``) against the paper's PID (8000, 0.1, 0.1) on the same
+    trajectory. The
     policy snapshot and the fixed gains with the largest score are selected.
 
 ``training-trajectory`` (selection on the test set)
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
@@ -45,6 +48,12 @@ class ValidationSet:
     """Seeds of the validation trajectories (keep them disjoint from held-out sets' seeds)."""
     family: SineFamily = SineFamily()
     """The family the validation trajectories are drawn from."""
+    grid: Literal["record", "agent-step"] = "record"
+    """Where the validation errors are sampled: ``"record"``, the simulator's 1 ms record
+    grid, as the test metric and the bar are (a motion-start spike between two agent
+    samples counts); ``"agent-step"``: the 0.02 s agent samples only, which miss such a
+    spike and can rank a policy that spikes above one that does not (cheaper: the
+    validation rollouts then run as one vector env)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "seeds", tuple(int(s) for s in self.seeds))
@@ -52,6 +61,8 @@ class ValidationSet:
             raise ValueError("ValidationSet.seeds must name at least one seed")
         if len(set(self.seeds)) != len(self.seeds):
             raise ValueError(f"ValidationSet.seeds = {self.seeds} has duplicates")
+        if self.grid not in ("record", "agent-step"):
+            raise ValueError(f"ValidationSet.grid = {self.grid!r} must be 'record' or 'agent-step'")
 
     def trajectories(self, case: int, duration_s: float = 20.0) -> list[Trajectory]:
         return [

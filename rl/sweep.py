@@ -171,7 +171,8 @@ def _train(spec: ExperimentSpec, run: Run, d: Path, out: Path) -> dict[str, Any]
 
 def _selection_envs(spec: ExperimentSpec, case: int, d: Path) -> tuple[list[Any], list[Any]]:
     """The envs selection scores on (validation or, by the other rule, the case's own
-    trajectory) and the paper PID's max |e| on each (agent-step samples)."""
+    trajectory) and the paper PID's max |e| on each (on the 1 ms record grid, or the
+    agent-step samples: ``ValidationSet.grid``)."""
     from rl.env import StewartPIDEnv
     from rl.rollout import fixed_gains_rollout
     from rl.train import env_kwargs
@@ -182,8 +183,9 @@ def _selection_envs(spec: ExperimentSpec, case: int, d: Path) -> tuple[list[Any]
     else:
         trajs = spec.trajectory_sets[spec.test].trajectories(case, args.duration_s)
     envs, bases = [], []
+    record = args.validation.grid == "record"  # the test metric's 1 ms grid
     for traj in trajs:
-        env = StewartPIDEnv(**{**env_kwargs(args), "trajectory": traj})
+        env = StewartPIDEnv(**{**env_kwargs(args), "trajectory": traj}, record=record)
         envs.append(env)
         bases.append(fixed_gains_rollout(env, *PID_GAINS).max_abs_error_m(traj.motion_start_s))
     return envs, bases

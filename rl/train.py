@@ -802,12 +802,13 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
 
 class ValidationRollouts:
     """The validation trajectories of a run (``args.validation``) and the paper PID's max
-    |e| on each (agent-step samples), with the policy rollouts the ``validation`` rule
-    scores. The rollouts run as the plants of one vector env (``batch_max_abs_error_m``:
-    one compiled call and one batched policy call per step for all) where the env's
-    settings allow it, else one single env after another (the running-peak terms
-    ``k_peak`` and ``k_worst_peak``, single-env only, put the running peaks into the
-    privileged observation). The excess term (``k_excess``) is left out of these envs'
+    |e| on each (on the grid ``args.validation.grid``: the 1 ms record grid by default),
+    with the policy rollouts the ``validation`` rule scores. On the record grid, and with
+    the running-peak terms ``k_peak`` and ``k_worst_peak`` (single-env only: they put the
+    running peaks into the privileged observation), they run in one single env after
+    another; on the agent-step grid otherwise, as the plants of one vector env
+    (``batch_max_abs_error_m``: one compiled call and one batched policy call per step
+    for all). The excess term (``k_excess``) is left out of these envs'
     reward: the errors and observations do not depend on the reward, and only the
     errors are scored."""
 
@@ -822,8 +823,11 @@ class ValidationRollouts:
         r = args.reward
         kwargs = env_kwargs(dataclasses.replace(args, reward=dataclasses.replace(r, k_excess=0.0)))
         self.venv: StewartPIDVectorEnv | None = None
-        if r.running_peaks:
-            self.envs = [StewartPIDEnv(**{**kwargs, "trajectory": t}) for t in trajectories]
+        if r.running_peaks or args.validation.grid == "record":
+            record = args.validation.grid == "record"
+            self.envs = [
+                StewartPIDEnv(**{**kwargs, "trajectory": t}, record=record) for t in trajectories
+            ]
         else:
             self.venv = StewartPIDVectorEnv(
                 len(trajectories),

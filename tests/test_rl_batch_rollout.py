@@ -70,9 +70,17 @@ def test_validation_rollouts_batched_or_one_by_one_agree():
     import dataclasses
 
     from rl.env import RewardConfig
+    from rl.selection import ValidationSet
     from rl.train import Args, ValidationRollouts
 
-    args = Args(case=2, duration_s=5.6, agent_start_s=4.8, privileged_critic=True, gain_box=LOG_BOX)
+    args = Args(
+        case=2,
+        duration_s=5.6,
+        agent_start_s=4.8,
+        privileged_critic=True,
+        gain_box=LOG_BOX,
+        validation=ValidationSet(grid="agent-step"),
+    )
     excess = RewardConfig(k_excess=1e5, excess_level_m=2e-3)
     batched = ValidationRollouts(dataclasses.replace(args, reward=excess))
     single = ValidationRollouts(dataclasses.replace(args, reward=RewardConfig(k_peak=1e5)))
@@ -82,3 +90,30 @@ def test_validation_rollouts_batched_or_one_by_one_agree():
     np.testing.assert_allclose(
         batched.max_abs_error_m(_policy, 5.0), single.max_abs_error_m(_policy, 5.0), rtol=1e-7
     )
+
+
+def test_validation_on_the_record_grid_sees_what_the_agent_samples_miss():
+    """ValidationSet.grid 'record' (the default): single envs with recordings, whose max |e|
+    is the 1 ms recording's, at least the agent-step samples' on every cylinder (the record
+    grid holds the agent instants), and equal
+    to a recorded rollout's computed independently (rl.rollout.rollout on a fresh env)."""
+    import dataclasses
+
+    from rl.env import StewartPIDEnv
+    from rl.rollout import rollout
+    from rl.selection import ValidationSet
+    from rl.train import Args, ValidationRollouts, env_kwargs
+
+    args = Args(case=2, duration_s=5.6, agent_start_s=4.8, privileged_critic=True)
+    fine = ValidationRollouts(args)
+    coarse = ValidationRollouts(
+        dataclasses.replace(args, validation=ValidationSet(grid="agent-step"))
+    )
+    assert fine.venv is None and all(e.record for e in fine.envs)
+    e_fine = fine.max_abs_error_m(_policy, 5.0)
+    e_coarse = coarse.max_abs_error_m(_policy, 5.0)
+    for f, c in zip(e_fine, e_coarse, strict=True):  # the vector env: 1e-7 of the single's
+        assert np.all(f >= c * (1 - 1e-6))
+    traj = args.validation.trajectories(2, 5.6)[1]
+    env = StewartPIDEnv(**{**env_kwargs(args), "trajectory": traj}, record=True)
+    np.testing.assert_array_equal(e_fine[1], rollout(env, _policy).max_abs_error_m(5.0))
