@@ -14,7 +14,9 @@ A run directory holds everything about a run::
 
 Run the same command again to continue: an existing checkpoint in the run directory is
 resumed from the end of the last finished episode (Ctrl-C or a killed process lose at most
-the episode in progress), and continues exactly as an uninterrupted run would.
+the episode in progress), and continues exactly as an uninterrupted run would. A run
+stopped by its ``--max-wall-s`` budget continues the same way: the budget is per
+invocation. TensorBoard shows every committed episode across resumes.
 """
 
 from __future__ import annotations
@@ -155,7 +157,10 @@ class Args:
     policy_out: Path | None = None
     """Also copy policy.pt, config.json and the CSV logs here at the end (shipped policies)."""
     max_wall_s: float = 0.0
-    """Stop (checkpointed, resumable) after this many seconds of wall time; 0: no limit."""
+    """Wall-time budget of this invocation, s (0: no limit): no new episode (round, with
+    --num-envs) starts after it, the run stops checkpointed with exit code 0, and the same
+    command run again continues with a fresh budget of this many seconds (each invocation
+    has its own; the wall_s columns of the logs count the run's total)."""
     quiet: bool = False
     """No progress bar."""
     privileged_critic: bool = False
@@ -626,10 +631,16 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
     evals: list[dict[str, Any]] = list(_csv_rows(run_dir / "eval.csv", agent.episodes))
     from torch.utils.tensorboard import SummaryWriter
 
-    writer = SummaryWriter(str(run_dir / "tb"), purge_step=agent.global_step)
+    # TensorBoard drops on loading the events at steps >= purge_step of earlier event
+    # files: those after the checkpoint (from a run killed after logging an episode and
+    # before committing it). The checkpoint's own step is its last committed episode's and
+    # stays; a fresh run purges everything an earlier run left in tb/.
+    purge_step = agent.global_step + 1 if agent.episodes > 0 else 0
+    writer = SummaryWriter(str(run_dir / "tb"), purge_step=purge_step)
     start = time.perf_counter()
 
     def wall() -> float:
+        """The run's wall time, s: this invocation's and the checkpoint's before it."""
         return wall_offset + time.perf_counter() - start
 
     def evaluate() -> dict[str, Any]:
@@ -670,8 +681,11 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
     committed = agent.episodes  # the episode the checkpoint on disk holds
     try:
         while agent.episodes < args.episodes:
-            if args.max_wall_s and wall() >= args.max_wall_s:
-                print(f"wall-time budget {args.max_wall_s} s reached; resumable")
+            if args.max_wall_s and time.perf_counter() - start >= args.max_wall_s:
+                print(
+                    f"wall-time budget of {args.max_wall_s} s reached at episode "
+                    f"{agent.episodes} of {args.episodes}; run the same command to continue"
+                )
                 break
             n_par = args.num_envs
             terms: list[dict[str, float]] = [{} for _ in range(n_par)]
