@@ -451,8 +451,9 @@ class StewartPIDEnv(gym.Env):
     ## Rendering
     ``render_mode="rgb_array"``: ``render()`` returns a (480, 480, 3) uint8 image of the
     platform (legs coloured by |error|, the reference pose dashed). ``render_mode="human"``:
-    a meshcat viewer on 127.0.0.1 (its URL is printed, ``env.unwrapped.viewer_url``),
-    updated at every ``reset`` and ``step``; ``close()`` stops it.
+    a meshcat viewer on 127.0.0.1 (its URL is printed as ``<env id> viewer: <url>``,
+    ``env.unwrapped.viewer_url``), updated at every ``reset`` and ``step``; ``close()``
+    stops its server and closes every file and socket it opened.
 
     ## Copying
     The env can be pickled and deep-copied at any time (the Pinocchio model is rebuilt on
@@ -780,7 +781,8 @@ class StewartPIDEnv(gym.Env):
         if self._viewer is None:
             from viz.render import MeshcatEnvViewer
 
-            self._viewer = MeshcatEnvViewer(sim.model)
+            name = self.spec.id if self.spec is not None else type(self).__name__
+            self._viewer = MeshcatEnvViewer(sim.model, name=name)
         self._viewer.show(pose, reference)
         return None
 

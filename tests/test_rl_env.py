@@ -417,6 +417,25 @@ def test_trained_tasks_are_registered_with_trains_settings():
         )
 
 
+@pytest.mark.slow
+def test_reward_thresholds_are_the_pid_returns():
+    from stewart_pin.pid import PAPER_GAINS
+
+    for env_id in (ENV_ID, *TASK_IDS.values()):
+        e = gym.make(env_id)
+        e.reset(seed=0)
+        pid = action_from_gains(
+            PAPER_GAINS.kp, PAPER_GAINS.ki, PAPER_GAINS.kd, e.unwrapped.gain_box
+        ).astype(np.float32)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = e.step(pid)
+            total += reward
+            done = terminated or truncated
+        assert not terminated
+        assert gym.spec(env_id).reward_threshold == pytest.approx(total, abs=1e-3), env_id
+
+
 def test_render_rgb_array_shows_the_platform_moving():
     e = gym.make(ENV_ID, case=2, agent_start_s=5.0, render_mode="rgb_array")
     e.reset(seed=0)

@@ -115,6 +115,9 @@ class _PIDDriver:
             return False
         return not self.sim.done
 
+    def close(self) -> None:
+        """Nothing to release: the simulator holds no file or socket."""
+
 
 class _PolicyDriver:
     """A trained policy acting through the Gymnasium env it was trained for.
@@ -161,6 +164,10 @@ class _PolicyDriver:
             self.failure = info.get("failure", "terminated")
         return not (terminated or truncated)
 
+    def close(self) -> None:
+        """Close the policy's env."""
+        self.env.close()
+
 
 def run_live(
     scene: StewartScene,
@@ -196,31 +203,35 @@ def run_live(
     if max_steps is not None:
         n_total = min(n_total, max_steps)
     bar = None
-    if progress:
-        from tqdm import tqdm
+    try:
+        scale = _live_scale(sim, color_by, color_scale)
+        if scale is not None:
+            scene.set_legend(scale)
+        if progress:
+            from tqdm import tqdm
 
-        bar = tqdm(total=n_total, desc="live", unit="step", leave=False)
-    scale = _live_scale(sim, color_by, color_scale)
-    if scale is not None:
-        scene.set_legend(scale)
-    scene.show(sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, scale))
-    start = time.monotonic()
-    t0 = sim.t_s
-    steps, worst = 0, 0.0
-    running = True
-    while running and steps < n_total:
-        running = driver.step()
-        sim = driver.sim
-        steps += 1
-        worst = max(worst, float(np.max(np.abs(sim.error_m))))
+            bar = tqdm(total=n_total, desc="live", unit="step", leave=False)
         scene.show(sim.state[0:6], sim.trajectory.pose(sim.t_s), _leg_rgb(sim, color_by, scale))
+        start = time.monotonic()
+        t0 = sim.t_s
+        steps, worst = 0, 0.0
+        running = True
+        while running and steps < n_total:
+            running = driver.step()
+            sim = driver.sim
+            steps += 1
+            worst = max(worst, float(np.max(np.abs(sim.error_m))))
+            pose = sim.trajectory.pose(sim.t_s)
+            scene.show(sim.state[0:6], pose, _leg_rgb(sim, color_by, scale))
+            if bar is not None:
+                bar.update(1)
+            lag = start + (sim.t_s - t0) / speed - time.monotonic()
+            if lag > 0:
+                time.sleep(lag)
+    finally:  # Ctrl-C or an error included: the bar and the driver's env are released
         if bar is not None:
-            bar.update(1)
-        lag = start + (sim.t_s - t0) / speed - time.monotonic()
-        if lag > 0:
-            time.sleep(lag)
-    if bar is not None:
-        bar.close()
+            bar.close()
+        driver.close()
     wall = time.monotonic() - start
     summary = LiveSummary(
         sim.t_s - t0,

@@ -85,12 +85,17 @@ def platform_rgb(
 class MeshcatEnvViewer:
     """A meshcat server on loopback showing one simulator's platform (``render_mode="human"``).
 
-    ``show(pose, reference_pose)`` places the scene; :attr:`web_url` is the page to open.
-    The server starts at construction and stops at :meth:`close`.
+    ``show(pose, reference_pose)`` places the scene; :attr:`web_url` is the page to open,
+    printed as ``{name} viewer: {url}`` (``name``: the env id it serves). The server starts
+    at construction; :meth:`close` stops it and closes the socket to it.
     """
 
     def __init__(
-        self, stewart_model: StewartModel, port: int | None = 0, host: str = "127.0.0.1"
+        self,
+        stewart_model: StewartModel,
+        port: int | None = 0,
+        host: str = "127.0.0.1",
+        name: str = "StewartPID",
     ) -> None:
         from viz.scene import StewartScene
         from viz.server import MeshcatServer
@@ -104,7 +109,7 @@ class MeshcatEnvViewer:
         except Exception:
             self.server.close()
             raise
-        print(f"StewartPID-v0 viewer: {self.server.web_url}", flush=True)
+        print(f"{name} viewer: {self.server.web_url}", flush=True)
 
     @property
     def web_url(self) -> str:
@@ -115,7 +120,5 @@ class MeshcatEnvViewer:
         self.scene.show(np.asarray(pose, float), reference_pose)
 
     def close(self) -> None:
-        socket = getattr(getattr(self, "visualizer", None), "window", None)
-        if socket is not None:
-            socket.zmq_socket.close(linger=0)
+        """Stop the server; the visualizer's socket is closed with it."""
         self.server.close()

@@ -13,6 +13,7 @@ Run as ``python -m viz.server --host 127.0.0.1 --port 0``: prints ``zmq_url=...`
 from __future__ import annotations
 
 import errno
+import functools
 import os
 import socket
 import subprocess
@@ -20,7 +21,7 @@ import sys
 import tempfile
 import threading
 import time
-from typing import Any
+from typing import IO, Any
 
 __all__ = ["ViewerError", "PortInUseError", "MeshcatServer", "port_is_free", "DEFAULT_PORT"]
 
@@ -75,6 +76,8 @@ class MeshcatServer:
         self.zmq_url: str | None = None
         self.web_url: str | None = None
         self._proc: subprocess.Popen | None = None
+        self._stderr: IO[bytes] | None = None  # the server's stderr, for error messages
+        self._windows: list[Any] = []  # the visualizers' windows (their zmq sockets)
 
     def __enter__(self) -> MeshcatServer:
         self.start()
@@ -111,14 +114,18 @@ class MeshcatServer:
         port = self._choose_port()
         self._stderr = tempfile.TemporaryFile()
         env = dict(os.environ, PYTHONUNBUFFERED="1")
-        self._proc = subprocess.Popen(
-            [sys.executable, "-m", "viz.server", "--host", self.host, "--port", str(port)],
-            stdout=subprocess.PIPE,
-            stderr=self._stderr,
-            stdin=subprocess.DEVNULL,
-            env=env,
-            start_new_session=True,
-        )
+        try:
+            self._proc = subprocess.Popen(
+                [sys.executable, "-m", "viz.server", "--host", self.host, "--port", str(port)],
+                stdout=subprocess.PIPE,
+                stderr=self._stderr,
+                stdin=subprocess.DEVNULL,
+                env=env,
+                start_new_session=True,
+            )
+        except BaseException:
+            self.close()
+            raise
         lines: list[str] = []
         reader = threading.Thread(target=self._read_lines, args=(lines,), daemon=True)
         reader.start()
@@ -145,21 +152,30 @@ class MeshcatServer:
                 return
 
     def _stderr_tail(self, n_chars: int = 2000) -> str:
+        if self._stderr is None:
+            return ""
         self._stderr.seek(0)
         return self._stderr.read().decode("utf-8", "replace")[-n_chars:]
 
     def visualizer(self) -> Any:
-        """A ``meshcat.Visualizer`` connected to this server."""
+        """A ``meshcat.Visualizer`` connected to this server; :meth:`close` closes its socket."""
         import contextlib
         import io
 
         import meshcat
 
+        if self.zmq_url is None:
+            raise ViewerError("the meshcat server is not started")
         with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL; we do
-            return meshcat.Visualizer(zmq_url=self.zmq_url)
+            window = _closing_window_class()(self.zmq_url)
+        self._windows.append(window)
+        return meshcat.Visualizer(window=window)
 
     def close(self) -> None:
-        """Stop the server process."""
+        """Close the visualizers' sockets, stop the server process and release its pipes."""
+        for window in self._windows:
+            window.close()
+        self._windows.clear()
         if self._proc is not None:
             if self._proc.poll() is None:
                 self._proc.terminate()
@@ -171,10 +187,41 @@ class MeshcatServer:
             if self._proc.stdout is not None:
                 self._proc.stdout.close()
             self._proc = None
+        if self._stderr is not None:
+            self._stderr.close()
+            self._stderr = None
 
     def alive(self) -> bool:
         """Whether the server process is running."""
         return self._proc is not None and self._proc.poll() is None
+
+
+@functools.cache
+def _closing_window_class() -> type:
+    """meshcat's ``ViewerWindow`` with its sockets closed (meshcat imported on first use)."""
+    from meshcat.visualizer import ViewerWindow
+
+    class ClosingWindow(ViewerWindow):
+        """meshcat's window to a running server, owning one zmq socket at a time.
+
+        meshcat's own connects twice (after asking for the web URL) and drops the first
+        socket unclosed; this one closes a socket before replacing it, and on :meth:`close`.
+        """
+
+        def __init__(self, zmq_url: str) -> None:
+            super().__init__(zmq_url=zmq_url, start_server=False, server_args=[])
+
+        def connect_zmq(self) -> None:
+            self.close()
+            super().connect_zmq()
+
+        def close(self) -> None:
+            socket = getattr(self, "zmq_socket", None)
+            if socket is not None:
+                socket.close(linger=0)
+                self.zmq_socket = None
+
+    return ClosingWindow
 
 
 def _serve(host: str, port: int) -> int:
