@@ -4,8 +4,8 @@ Importing the package registers ``StewartPID-v0`` (the env's defaults) and the t
 ``stewart-pin train`` trains on, ``StewartPID-Case1-v0`` and ``StewartPID-Case2-v0``
 (:data:`rl.env.TASK_IDS`), each with a vector entry point (``gymnasium.make_vec(...,
 vectorization_mode="vector_entry_point")`` gives :class:`rl.vector_env.StewartPIDVectorEnv`)
-and ``spec.reward_threshold`` = the return of a solved task (:data:`BAR_RETURNS`: the
-paper's PID's episode with its errors 20 % smaller, the paper's bar; :mod:`rl.threshold`).
+and ``spec.reward_threshold`` = the return of a solved task (:data:`SOLVED_RETURNS`: the
+PID's and the best fixed gains' episodes brought to the paper's bar; :mod:`rl.threshold`).
 It does not import PyTorch (only :mod:`rl.ddpg`, :mod:`rl.checkpoint` and the training
 commands do).
 """
@@ -26,15 +26,17 @@ PID_RETURNS = {
 """The paper's fixed PID's episode return on each registered task (tests/test_rl_env.py
 recomputes them from the plant)."""
 
-BAR_RETURNS = {
-    ENV_ID: 46397.4824,
-    TASK_IDS[1]: 38169.7390,
-    TASK_IDS[2]: 28292.1212,
+SOLVED_RETURNS = {
+    ENV_ID: 47033.0789,
+    TASK_IDS[1]: 38260.7636,
+    TASK_IDS[2]: 30024.6775,
 }
-"""Each registered task's ``spec.reward_threshold``: the return of the paper's PID's episode
-with every error shrunk to the paper's bar (20 % smaller), :func:`rl.threshold.bar_return`
-(``python -m rl.threshold`` prints them, tests/test_rl_threshold.py recomputes them; the
-module's doc says why this is the return of a solved task)."""
+"""Each registered task's ``spec.reward_threshold``, the return of a solved task: the
+largest return of the paper's PID's and the best fixed gains' episodes brought to the
+paper's bar (errors shrunk until every cylinder's peak is 20 % below the PID's),
+:func:`rl.threshold.solved_return`. ``python -m rl.threshold`` prints them (rounded down
+to 1e-4), tests/test_rl_threshold.py recomputes them; that module's doc says why the
+known controllers that miss the bar stay below it."""
 
 REGISTERED_IDS = (ENV_ID, *TASK_IDS.values())
 """The ids importing :mod:`rl` registers."""
@@ -53,8 +55,8 @@ for _id, _reg in _REGISTRATIONS.items():
             id=_id,
             entry_point="rl.env:StewartPIDEnv",
             vector_entry_point="rl.vector_env:StewartPIDVectorEnv",
-            reward_threshold=BAR_RETURNS[_id],
+            reward_threshold=SOLVED_RETURNS[_id],
             **_reg,
         )
 
-__all__ = ["ENV_ID", "TASK_IDS", "REGISTERED_IDS", "PID_RETURNS", "BAR_RETURNS"]
+__all__ = ["ENV_ID", "TASK_IDS", "REGISTERED_IDS", "PID_RETURNS", "SOLVED_RETURNS"]

@@ -418,7 +418,7 @@ def test_trained_tasks_are_registered_with_trains_settings():
 
 
 @pytest.mark.slow
-def test_reward_thresholds_are_the_pid_returns():
+def test_pid_returns_are_the_pid_episodes_returns():
     from stewart_pin.pid import PAPER_GAINS
 
     for env_id in (ENV_ID, *TASK_IDS.values()):
@@ -433,7 +433,7 @@ def test_reward_thresholds_are_the_pid_returns():
             total += reward
             done = terminated or truncated
         assert not terminated
-        assert gym.spec(env_id).reward_threshold == pytest.approx(total, abs=1e-3), env_id
+        assert rl.PID_RETURNS[env_id] == pytest.approx(total, abs=1e-3), env_id
 
 
 def test_render_rgb_array_shows_the_platform_moving():
