@@ -157,8 +157,8 @@ class Args:
     policy_out: Path | None = None
     """Also copy policy.pt, config.json and the CSV logs here at the end (shipped policies)."""
     max_wall_s: float = 0.0
-    """Wall-time budget of this invocation, s (0: no limit): no new episode (round, with
-    --num-envs) starts after it, the run stops checkpointed with exit code 0, and the same
+    """Wall-time budget of each invocation, s (0: no limit). No new episode (round, with
+    --num-envs) starts after it: the run stops checkpointed with exit code 0, and the same
     command run again continues with a fresh budget of this many seconds (each invocation
     has its own; the wall_s columns of the logs count the run's total)."""
     quiet: bool = False

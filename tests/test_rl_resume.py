@@ -129,7 +129,9 @@ def test_events_logged_after_the_checkpoint_are_dropped_on_resume(tmp_path):
 
 
 def test_the_budget_is_documented_as_per_invocation(capsys):
+    assert train_cli.main(["--help"]) == 0
+    assert "Wall-time budget of each invocation, s" in capsys.readouterr().out
     with pytest.raises(SystemExit):
-        train_cli.main(["--help"])
+        train_cli.main(["--help-all"])
     help_text = " ".join(capsys.readouterr().out.split())
     assert "run again continues with a fresh budget" in help_text
