@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from rl.env import action_from_gains, reward_terms
 
@@ -70,7 +71,11 @@ class ReferenceEpisode:
     """Each cylinder's max |e| at t >= the motion start on the 1 ms record grid (6,), m."""
 
 
-def reference_gains(env_id: str) -> dict[str, tuple]:
+Gains = tuple[ArrayLike, ArrayLike, ArrayLike]
+"""(kp, ki, kd): each one value or six (mA/m, mA/(m s), mA s/m)."""
+
+
+def reference_gains(env_id: str) -> dict[str, Gains]:
     """The reference controllers of ``env_id``: name -> (kp, ki, kd), each six values or one."""
     import gymnasium as gym
 
@@ -85,7 +90,7 @@ def reference_gains(env_id: str) -> dict[str, tuple]:
     }
 
 
-def reference_episode(env_id: str, name: str, gains: tuple) -> ReferenceEpisode:
+def reference_episode(env_id: str, name: str, gains: Gains) -> ReferenceEpisode:
     """``gains`` held over the registered ``env_id``'s whole episode (recorded every 1 ms)."""
     import gymnasium as gym
 
@@ -95,7 +100,9 @@ def reference_episode(env_id: str, name: str, gains: tuple) -> ReferenceEpisode:
     try:
         env.reset(seed=0)
         unwrapped = env.unwrapped
-        action = action_from_gains(*gains, unwrapped.gain_box).astype(np.float32)  # type: ignore[attr-defined]
+        kp, ki, kd = gains
+        box = unwrapped.gain_box  # type: ignore[attr-defined]
+        action = action_from_gains(kp, ki, kd, box).astype(np.float32)
         errors, total = [], 0.0
         terminated = truncated = False
         while not (terminated or truncated):
