@@ -19,9 +19,11 @@ the episode in progress), and continues exactly as an uninterrupted run would.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import io
+import os
 import shlex
 import shutil
 import sys
@@ -245,11 +247,49 @@ EVAL_FIELDS = (
 )
 
 
-def _csv_rows(path: Path, keep_below_episode: int) -> list[dict[str, str]]:
-    if not path.exists():
-        return []
-    with path.open() as f:
-        return [r for r in csv.DictReader(f) if int(r["episode"]) <= keep_below_episode]
+class ResumeError(ValueError):
+    """A run directory's logs do not fit its checkpoint (damaged, cut or foreign)."""
+
+
+def _csv_rows(path: Path, keep_below_episode: int, every_episode: bool) -> list[dict[str, str]]:
+    """The rows of training log ``path`` up to episode ``keep_below_episode`` (those the
+    checkpoint commits; later ones are from a run stopped after its logs were written).
+
+    ResumeError (one line) if the file cannot be read as such a log (no ``episode``
+    column: a header cut short, another file; an episode that is no whole number), and,
+    for a log of ``every_episode`` (progress.csv), if it lacks any of episodes 1 to
+    ``keep_below_episode``: the checkpoint's episodes would lose their rows.
+    """
+    rows: list[dict[str, str]] = []
+    if path.exists():
+        try:
+            with path.open(newline="") as f:
+                reader = csv.DictReader(f)
+                rows = list(reader)
+                header = list(reader.fieldnames or [])
+        except (OSError, UnicodeDecodeError, csv.Error) as exc:
+            raise ResumeError(f"cannot resume: {path} cannot be read ({exc})") from None
+        if "episode" not in header:
+            raise ResumeError(
+                f"cannot resume: {path} is no training log of this run (its header "
+                f"{','.join(header)[:60]!r} has no 'episode' column: cut short or replaced)"
+            )
+        try:
+            rows = [r for r in rows if int(r["episode"]) <= keep_below_episode]
+        except (TypeError, ValueError):
+            bad = next(r["episode"] for r in rows if not str(r["episode"]).strip().isdigit())
+            raise ResumeError(
+                f"cannot resume: {path} has a row whose episode {bad!r} is no whole number"
+            ) from None
+    if every_episode:
+        have = [int(r["episode"]) for r in rows]
+        if have != list(range(1, keep_below_episode + 1)):
+            held = f"episodes {have[0]} to {have[-1]} ({len(have)} rows)" if have else "no rows"
+            raise ResumeError(
+                f"cannot resume: {path} holds {held} but the checkpoint is at episode "
+                f"{keep_below_episode}: its rows would be lost"
+            )
+    return rows
 
 
 def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> None:
@@ -261,6 +301,15 @@ def _write_csv(path: Path, fields: list[str], rows: list[dict[str, Any]]) -> Non
     w.writeheader()
     w.writerows(rows)
     atomic_write_bytes(path, text.getvalue().encode())
+
+
+def _logs(run_dir: Path, episodes: int) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The rows of progress.csv and eval.csv up to the checkpoint's ``episodes`` (ResumeError
+    if they do not fit it: :func:`_csv_rows`)."""
+    return (
+        list(_csv_rows(run_dir / "progress.csv", episodes, every_episode=True)),
+        list(_csv_rows(run_dir / "eval.csv", episodes, every_episode=False)),
+    )
 
 
 def with_pid_reward_weights(args: Args, pid_peak_error_m: np.ndarray) -> Args:
@@ -472,34 +521,59 @@ def _field_docs() -> dict[str, str]:
 SHIPPED_FILES = ("policy.pt", "config.json", "progress.csv", "eval.csv")
 """What ``--policy-out`` receives (a run directory with its manifest)."""
 
+RUN_DIR_FILES = (
+    "checkpoint.pt",
+    "policy.pt",
+    "best_policy.pt",
+    "config.json",
+    "progress.csv",
+    "eval.csv",
+    "tb",
+    ".lock",
+)
+"""What a ``--run-dir`` holds: a folder of only these without a manifest is a training's
+made before run directories had one (resumed); any other file there is refused."""
+
 
 def train(args: Args, command: str = "") -> int:
     """Run (or resume) a training; the exit code (0, 2 bad input, 130 interrupted)."""
-    from stewart_pin.outputs import DirLock, OutputError, check_output_path, check_run_dir, fail
+    from stewart_pin.outputs import (
+        OutputError,
+        check_output_path,
+        check_run_dir,
+        claim_run_dir,
+        fail,
+    )
 
     problem = check_args(args)
     if problem is not None:
         return fail("train", problem)
     run_dir = args.run_dir or Path("runs") / f"case{args.case}-seed{args.seed}"
+    stack = contextlib.ExitStack()
     try:  # every output is checked before any work
         check_output_path(run_dir, "--run-dir")
         if args.policy_out is not None:
-            if args.policy_out.absolute() == run_dir.absolute():
+            if os.path.realpath(args.policy_out) == os.path.realpath(run_dir):
                 raise OutputError("--policy-out must not be the --run-dir")
-            check_run_dir(args.policy_out, "--policy-out", SHIPPED_FILES)
-        lock = DirLock(run_dir / ".lock", f"--run-dir {run_dir}").acquire()
+            check_run_dir(args.policy_out, "--policy-out", SHIPPED_FILES, kind="policy")
+        claim = claim_run_dir(
+            run_dir, "train", command or "stewart-pin train", "--run-dir", RUN_DIR_FILES
+        )
+        stack.enter_context(claim)  # the run directory, locked (a second run is refused)
     except OutputError as exc:
         return fail("train", exc)
-    try:
-        return _train(args, command, run_dir)
-    except KeyboardInterrupt:  # outside the episode loop: nothing new was committed
+    except KeyboardInterrupt:
+        stack.close()
         return fail("train", f"interrupted; {run_dir} holds the last checkpoint, if any", 130)
-    except OutputError as exc:
-        return fail("train", exc)
-    except OSError as exc:  # a full disk: every file is written atomically, none is half
-        return fail("train", f"cannot write in {run_dir}: {exc}; rerun to resume", 1)
-    finally:
-        lock.release()
+    with stack:
+        try:
+            return _train(args, command, run_dir)
+        except KeyboardInterrupt:  # outside the episode loop: nothing new was committed
+            return fail("train", f"interrupted; {run_dir} holds the last checkpoint, if any", 130)
+        except (OutputError, ResumeError) as exc:
+            return fail("train", exc)
+        except OSError as exc:  # a full disk: every file is written atomically, none is half
+            return fail("train", f"cannot write in {run_dir}: {exc}; rerun to resume", 1)
 
 
 def _train(args: Args, command: str, run_dir: Path) -> int:
@@ -591,6 +665,7 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
                 file=sys.stderr,
             )
             return 2
+        progress, evals = _logs(run_dir, agent.episodes)  # checked before anything is written
         wall_offset = float(extra.get("wall_s", 0.0))
         print(f"resuming {ckpt_path} at episode {agent.episodes} (step {agent.global_step})")
         carries_best = "best_policy" in extra  # checkpoints before this layout do not
@@ -618,12 +693,11 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
             )
     else:
         agent = DDPG(env.observation_space, env.action_space, ddpg_config)
+        progress, evals = _logs(run_dir, agent.episodes)
         wall_offset = 0.0
     config["baseline_max_abs_error_m"] = baseline.tolist()
     atomic_write_json(run_dir / "config.json", config)
 
-    progress = _csv_rows(run_dir / "progress.csv", agent.episodes)
-    evals: list[dict[str, Any]] = list(_csv_rows(run_dir / "eval.csv", agent.episodes))
     from torch.utils.tensorboard import SummaryWriter
 
     writer = SummaryWriter(str(run_dir / "tb"), purge_step=agent.global_step)
@@ -790,7 +864,8 @@ def _train(args: Args, command: str, run_dir: Path) -> int:
         bar.close()
         writer.close()
     if not interrupted and args.policy_out is not None and policy_path.exists():
-        with run_output(args.policy_out, command, "--policy-out", SHIPPED_FILES) as stage:
+        shipped = run_output(args.policy_out, command, "--policy-out", SHIPPED_FILES, "policy")
+        with shipped as stage:
             # the shipped policy is the best evaluated one by the --select-on rule, the
             # last one if there was no evaluation
             shutil.copy2(best_path if best_path.exists() else policy_path, stage / "policy.pt")

@@ -24,7 +24,7 @@ from rl import train as train_cli
 from rl.checkpoint import load, load_agent, save
 from rl.env import ENV_ID, StewartPIDEnv
 from stewart_pin import outputs
-from stewart_pin.outputs import DirLock
+from stewart_pin.outputs import dir_lock
 from tests.test_rl_cli import TINY
 
 EPISODES = 3
@@ -106,13 +106,13 @@ def reference(tmp_path_factory):
 def test_the_checkpoint_commits_each_episode_before_the_policies(reference):
     _, names = reference
     episode = ["progress.csv", "eval.csv", "checkpoint.pt", "policy.pt"]
-    assert names[:1] == ["config.json"]
-    assert names[1:5] == episode
-    assert names[5:10] == [*episode, "best_policy.pt"]  # episode 2: evaluated, a new best
+    assert names[:2] == ["run.json", "config.json"]  # the run directory's kind, made once
+    assert names[2:6] == episode
+    assert names[6:11] == [*episode, "best_policy.pt"]  # episode 2: evaluated, a new best
 
 
-EPISODE_TWO = range(6, 12)
-"""Writes 6..10 are episode 2's (see the test above), 11 is episode 3's first."""
+EPISODE_TWO = range(7, 13)
+"""Writes 7..11 are episode 2's (see the test above), 12 is episode 3's first."""
 
 
 @pytest.mark.parametrize("at", EPISODE_TWO, ids=lambda k: f"write{k}")
@@ -133,7 +133,7 @@ def test_ctrl_c_inside_a_write_exits_130_and_resumes(reference, tmp_path, monkey
     ref, _ = reference
     run = tmp_path / "run"
     with monkeypatch.context() as mp:
-        WriteLog(mp, at=8, error=KeyboardInterrupt)  # inside episode 2's checkpoint
+        WriteLog(mp, at=9, error=KeyboardInterrupt)  # inside episode 2's checkpoint
         assert train_cli.train(_args(run)) == 130
     assert capsys.readouterr().err.splitlines()[-1] == (
         f"interrupted: {run / 'checkpoint.pt'} holds episode 1; run the same command to resume"
@@ -142,10 +142,11 @@ def test_ctrl_c_inside_a_write_exits_130_and_resumes(reference, tmp_path, monkey
     _same_run(ref, run)
 
 
-def test_ctrl_c_before_the_first_episode_is_one_line(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("at", [1, 2], ids=["run.json", "config.json"])
+def test_ctrl_c_before_the_first_episode_is_one_line(tmp_path, monkeypatch, capsys, at):
     run = tmp_path / "run"
     with monkeypatch.context() as mp:
-        WriteLog(mp, at=1, error=KeyboardInterrupt)  # config.json, before any episode
+        WriteLog(mp, at=at, error=KeyboardInterrupt)  # before any episode
         assert train_cli.train(_args(run)) == 130
     assert capsys.readouterr().err == (
         f"stewart-pin train: interrupted; {run} holds the last checkpoint, if any\n"
@@ -160,7 +161,7 @@ def test_a_full_disk_is_one_line_and_resumable(reference, tmp_path, monkeypatch,
         return OSError(errno.ENOSPC, "No space left on device")
 
     with monkeypatch.context() as mp:
-        WriteLog(mp, at=9, error=full)  # episode 2's policy.pt
+        WriteLog(mp, at=10, error=full)  # episode 2's policy.pt
         assert train_cli.train(_args(run)) == 1
     assert capsys.readouterr().err.splitlines()[-1] == (
         f"stewart-pin train: cannot write in {run}: [Errno 28] No space left on device; "
@@ -172,13 +173,13 @@ def test_a_full_disk_is_one_line_and_resumable(reference, tmp_path, monkeypatch,
 
 def test_a_second_training_into_the_run_dir_is_refused(tmp_path, capsys):
     run = tmp_path / "run"
-    with DirLock(run / ".lock", "--run-dir x"):
+    with dir_lock(run, "--run-dir"):  # the lock simulate and the others take too
         assert train_cli.train(_args(run)) == 2
     assert capsys.readouterr().err == (
         f"stewart-pin train: --run-dir {run} is in use by another run (pid {os.getpid()}); "
         "wait for it to finish or choose another directory\n"
     )
-    assert sorted(p.name for p in run.iterdir()) == [".lock"]
+    assert not run.exists()
 
 
 def test_a_policy_file_or_other_network_sizes_are_refused_as_a_resume(reference, tmp_path, capsys):
@@ -218,6 +219,60 @@ def test_a_foreign_payload_with_a_valid_checksum_is_refused(reference, tmp_path,
         "not fit the networks of its own config (hidden_sizes [64, 64]): "
     )
     assert err.count("\n") == 1
+
+
+# ------------------------------------------------------------------ damaged logs
+def _damaged(ref: Path, tmp_path: Path, name: str, text: str) -> Path:
+    run = tmp_path / "run"
+    shutil.copytree(ref, run)
+    (run / name).write_text(text)
+    return run
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "message"),
+    [
+        (
+            "progress.csv",
+            "episode,global_st",  # cut inside its header: the rows of episodes 1..3 gone
+            "holds no rows but the checkpoint is at episode 3: its rows would be lost",
+        ),
+        (
+            "progress.csv",
+            "episode,return\n1,0.5\n3,0.7\n",  # a row lost
+            "holds episodes 1 to 3 (2 rows) but the checkpoint is at episode 3: its rows "
+            "would be lost",
+        ),
+        (
+            "progress.csv",
+            "%PDF-1.4 garbage\nmore\n",
+            "is no training log of this run (its header '%PDF-1.4 garbage' has no 'episode' "
+            "column: cut short or replaced)",
+        ),
+        (
+            "eval.csv",
+            "wall_s,return\n1.0,2.0\n",
+            "is no training log of this run (its header 'wall_s,return' has no 'episode' "
+            "column: cut short or replaced)",
+        ),
+        (
+            "eval.csv",
+            "episode,return\nsix,2.0\n",
+            "has a row whose episode 'six' is no whole number",
+        ),
+    ],
+    ids=["header-cut", "row-lost", "garbage-progress", "foreign-eval", "episode-not-a-number"],
+)
+def test_a_damaged_log_is_refused_as_a_resume_in_one_line(
+    reference, tmp_path, capsys, name, text, message
+):
+    ref, _ = reference
+    run = _damaged(ref, tmp_path, name, text)
+    before = {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()}
+    assert train_cli.train(_args(run, EPISODES + 1)) == 2
+    err = capsys.readouterr().err
+    assert err == f"stewart-pin train: cannot resume: {run / name} {message}\n"
+    assert {p.name: p.read_bytes() for p in run.iterdir() if p.is_file()} == before
 
 
 # ------------------------------------------------------------------ one real kill
