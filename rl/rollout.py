@@ -199,6 +199,53 @@ def _code_fingerprint() -> str:
     return h.hexdigest()
 
 
+PLAUSIBLE_MAX_ERROR_M = (1e-12, 1.0)
+"""The range of any per-cylinder max |e| a run can have (m): above it lies more than the
+stroke of any platform here (0.3 m, ``Geometry.stroke_m``), below it a picometre, far
+under what the simulated servo-hydraulics resolves (a valve's flow at its null, the
+solver's tolerances); a value outside is a damaged number, not a result (a cached 1e-300
+would weight the reward by 1e297)."""
+
+
+def max_abs_error_problem(value: Any) -> str | None:
+    """Why ``value`` cannot be a per-cylinder max |e| (six finite numbers in the range
+    :data:`PLAUSIBLE_MAX_ERROR_M`, m), or None if it can."""
+    try:
+        e = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return f"{value!r} is not six numbers"
+    if e.shape != (6,):
+        return f"has shape {e.shape}, not six values"
+    if not np.all(np.isfinite(e)):
+        return f"{e.tolist()} is not finite"
+    low, high = PLAUSIBLE_MAX_ERROR_M
+    if not (np.all(e >= low) and np.all(e <= high)):
+        return f"{e.tolist()} m is not in [{low:g}, {high:g}] m"
+    return None
+
+
+def checksum(content: dict[str, Any]) -> str:
+    """SHA-256 of a JSON object (keys sorted): what a cache entry or completion marker
+    carries to show it is the content written, not edited or damaged."""
+    text = json.dumps(content, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _cache_entry_problem(data: Any, inputs: str) -> str | None:
+    """Why a cache entry read back is not to be used (None: it is the value written)."""
+    if not isinstance(data, dict):
+        return "is no JSON object"
+    if "sha256" not in data:
+        return "carries no checksum"
+    content = {k: v for k, v in data.items() if k != "sha256"}
+    if data["sha256"] != checksum(content):
+        return "fails its checksum (edited or damaged)"
+    if data.get("inputs_sha256") != inputs:
+        return "was made from other inputs"
+    problem = max_abs_error_problem(data.get("max_abs_error_m"))
+    return None if problem is None else f"holds max_abs_error_m that {problem}"
+
+
 def pid_baseline_max_abs_error_m(env: StewartPIDEnv, from_s: float) -> np.ndarray:
     """Per cylinder, max |e| at t >= ``from_s`` of the env under its warm-up gains (the
     paper's PID (8000, 0.1, 0.1) by default): the baseline every reduction is measured
@@ -210,7 +257,12 @@ def pid_baseline_max_abs_error_m(env: StewartPIDEnv, from_s: float) -> np.ndarra
     (``_code_fingerprint``): a training's start-up then skips its four PID rollouts
     (test trajectory and validation set, ~8 CPU-s) when the same case was run before on
     the same code. A changed source file, library version or env setting is another
-    digest; an unreadable or damaged cache file is recomputed and rewritten (atomically).
+    digest. An entry carries that whole digest (``inputs_sha256``) and a checksum of its
+    content (``sha256``); one that is unreadable, fails its checksum, was made from other
+    inputs or holds a value that no fresh rollout gives (:func:`max_abs_error_problem`:
+    not finite, not positive, beyond any stroke) is never used: it is recomputed and
+    rewritten (atomically), with a warning on stderr. A fresh value that fails the same
+    check is returned but not remembered.
     """
     cache = baseline_cache_dir()
     path = None
@@ -218,20 +270,32 @@ def pid_baseline_max_abs_error_m(env: StewartPIDEnv, from_s: float) -> np.ndarra
         h = hashlib.sha256(_code_fingerprint().encode())
         h.update(pickle.dumps(env, protocol=5))
         h.update(repr(float(from_s)).encode())
-        path = cache / f"pid-baseline-{h.hexdigest()[:32]}.json"
+        inputs = h.hexdigest()
+        path = cache / f"pid-baseline-{inputs[:32]}.json"
+        problem: str | None = None
         try:
-            value = np.asarray(json.loads(path.read_text())["max_abs_error_m"], dtype=float)
-            if value.shape == (6,) and np.all(np.isfinite(value)) and np.all(value > 0):
-                return value
-        except (OSError, ValueError, KeyError, TypeError):
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
             pass
+        except (OSError, ValueError) as exc:
+            problem = f"cannot be read ({exc})"
+        else:
+            problem = _cache_entry_problem(data, inputs)
+            if problem is None:
+                return np.asarray(data["max_abs_error_m"], dtype=float)
+        if problem is not None:
+            print(
+                f"warning: the remembered PID baseline {path} {problem}; recomputing it",
+                file=sys.stderr,
+            )
     value = fixed_gains_rollout(env, *env.warmup_gains).max_abs_error_m(from_s)
-    if path is not None:
-        from stewart_pin.outputs import atomic_write_json
+    if path is not None and max_abs_error_problem(value) is None:
+        from stewart_pin.outputs import OutputError, atomic_write_json
 
+        content = {"max_abs_error_m": value.tolist(), "from_s": from_s, "inputs_sha256": inputs}
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_json(path, {"max_abs_error_m": value.tolist(), "from_s": from_s})
-        except OSError:  # a read-only home: the value is still right, only not remembered
+            atomic_write_json(path, {**content, "sha256": checksum(content)})
+        except (OSError, OutputError):  # a read-only home (or a FIFO there): not remembered
             pass
     return value

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -46,3 +48,55 @@ def test_cache_off_writes_nothing(tmp_path, monkeypatch):
     env = _env()
     value = pid_baseline_max_abs_error_m(env, 5.0)
     assert value.shape == (6,) and not any(tmp_path.rglob("*.json"))
+
+
+def _entry(tmp_path, monkeypatch):
+    """A baseline computed once into an empty cache: (expected value, its cache file)."""
+    monkeypatch.setenv("STEWART_PIN_CACHE", str(tmp_path))
+    expected = pid_baseline_max_abs_error_m(_env(), 5.0)
+    (path,) = tmp_path.glob("pid-baseline-*.json")
+    return expected, path
+
+
+def _recomputed(path, expected, capsys, why: str) -> None:
+    assert np.array_equal(pid_baseline_max_abs_error_m(_env(), 5.0), expected)
+    err = capsys.readouterr().err
+    assert err == f"warning: the remembered PID baseline {path} {why}; recomputing it\n"
+    assert json.loads(path.read_text())["max_abs_error_m"] == expected.tolist()  # rewritten
+
+
+def test_an_edited_cache_entry_is_recomputed_not_used(tmp_path, monkeypatch, capsys):
+    expected, path = _entry(tmp_path, monkeypatch)
+    data = json.loads(path.read_text())
+    data["max_abs_error_m"] = [10 * v for v in data["max_abs_error_m"]]  # checksum kept
+    path.write_text(json.dumps(data))
+    _recomputed(path, expected, capsys, "fails its checksum (edited or damaged)")
+
+
+def test_a_cache_entry_with_an_implausible_value_is_recomputed(tmp_path, monkeypatch, capsys):
+    expected, path = _entry(tmp_path, monkeypatch)
+    data = json.loads(path.read_text())
+    content = {**data, "max_abs_error_m": [1e-300] * 6}
+    del content["sha256"]
+    path.write_text(json.dumps({**content, "sha256": rollout_module.checksum(content)}))
+    _recomputed(
+        path,
+        expected,
+        capsys,
+        f"holds max_abs_error_m that {[1e-300] * 6} m is not in [1e-12, 1] m",
+    )
+
+
+def test_a_cache_entry_of_other_inputs_is_recomputed(tmp_path, monkeypatch, capsys):
+    expected, path = _entry(tmp_path, monkeypatch)
+    data = json.loads(path.read_text())
+    content = {**data, "inputs_sha256": "0" * 64}  # another env's entry under this name
+    del content["sha256"]
+    path.write_text(json.dumps({**content, "sha256": rollout_module.checksum(content)}))
+    _recomputed(path, expected, capsys, "was made from other inputs")
+
+
+def test_a_cache_entry_without_a_checksum_is_recomputed(tmp_path, monkeypatch, capsys):
+    expected, path = _entry(tmp_path, monkeypatch)
+    path.write_text(json.dumps({"max_abs_error_m": expected.tolist(), "from_s": 5.0}))
+    _recomputed(path, expected, capsys, "carries no checksum")
