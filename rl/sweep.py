@@ -55,6 +55,20 @@ from rl.experiment import PID_GAINS, ExperimentSpec, Run, SpecError, load_spec, 
 from stewart_pin.outputs import atomic_write_bytes
 
 DONE, FAILED, INPUTS = "DONE.json", "FAILED.json", "INPUTS.json"
+RUN_FILES = (DONE, FAILED, INPUTS, "log.txt")
+"""What the sweep itself writes into each run's directory."""
+SWEEP_FILES = (
+    "spec.toml",
+    "specs",
+    "sweep.jsonl",
+    "runs",
+    "results.parquet",
+    "summary.json",
+    "report.md",
+    "*.png",
+)
+"""What a sweep's ``--out`` holds (with ``stewart-pin sweep-report``'s report, by default
+written there): a folder of only these without a manifest is a sweep's."""
 
 
 @dataclass
@@ -86,10 +100,12 @@ def run_dir(out: Path, run_id: str) -> Path:
 def is_complete(out: Path, run: Run, spec: ExperimentSpec) -> bool:
     """A run is complete once its DONE.json (written atomically, last) is there, whole, and
     made from the same inputs (:meth:`ExperimentSpec.run_digest`; for a training also the
-    same number of episodes)."""
+    same number of episodes), with its checksum and values intact (:func:`done_problem`)."""
     try:
         done = json.loads((run_dir(out, run.id) / DONE).read_text())
     except (OSError, ValueError):
+        return False
+    if not isinstance(done, dict) or done_problem(done) is not None:
         return False
     if done.get("run_id") != run.id or done.get("digest") != spec.run_digest(run):
         return False
@@ -97,6 +113,69 @@ def is_complete(out: Path, run: Run, spec: ExperimentSpec) -> bool:
         run.kind != "train"
         or done.get("episodes") == spec.train_args(run.case, run.seed, Path(".")).episodes
     )
+
+
+def done_problem(done: dict[str, Any]) -> str | None:
+    """Why a DONE.json read back is not to be trusted (None: it is the result written).
+
+    It carries a checksum (``sha256``) of its content, which holds the digest of the
+    inputs that made it (``digest``); a marker without one (from before markers carried
+    it), or whose content fails it (edited, damaged), is no proof of completion: the run
+    is done again. Its values pass the checks of a fresh result (:func:`result_problem`).
+    """
+    from rl.rollout import checksum
+
+    if "sha256" not in done:
+        return "carries no checksum"
+    if done["sha256"] != checksum({k: v for k, v in done.items() if k != "sha256"}):
+        return "fails its checksum (edited or damaged)"
+    return result_problem(done)
+
+
+def result_problem(result: dict[str, Any]) -> str | None:
+    """Why a run's result cannot be right, None if it can: every max |e| six finite values
+    in the plausible range (:func:`rl.rollout.max_abs_error_problem`), a search's gains
+    six finite non-negative values each, a training's policy one of its two files."""
+    from rl.rollout import max_abs_error_problem
+
+    kind = result.get("kind")
+    if kind == "eval":
+        rows = result.get("rows")
+        if not isinstance(rows, list) or not rows:
+            return "holds no rows"
+        for k, row in enumerate(rows):
+            if not isinstance(row, dict):
+                return f"row {k} is no object"
+            err = [row.get(f"max_abs_error_m_{i + 1}") for i in range(6)]
+            problem = max_abs_error_problem(err)
+            if problem is not None:
+                return f"row {k}: max_abs_error_m {problem}"
+    elif kind == "search":
+        for name in ("kp", "ki", "kd"):
+            try:
+                g = np.asarray(result.get(name), dtype=float)
+            except (TypeError, ValueError):
+                return f"{name} {result.get(name)!r} is not six numbers"
+            if g.shape != (6,) or not np.all(np.isfinite(g)) or np.any(g < 0):
+                return f"{name} {result.get(name)!r} is not six finite values >= 0"
+    elif kind == "train":
+        if result.get("policy") not in ("policy.pt", "best_policy.pt"):
+            return f"policy {result.get('policy')!r} is not policy.pt or best_policy.pt"
+    else:
+        return f"kind {kind!r} is not train, search or eval"
+    return None
+
+
+def _untrusted_marker(out: Path, run: Run) -> str | None:
+    """Why the run's DONE.json, if there is one, is not trusted (None: none, or trusted)."""
+    path = run_dir(out, run.id) / DONE
+    if not path.exists():
+        return None
+    try:
+        done = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        return f"cannot be read ({exc})"
+    return "is no JSON object" if not isinstance(done, dict) else done_problem(done)
 
 
 def set_aside_if_stale(out: Path, run: Run, spec: ExperimentSpec, session: str) -> Path | None:
@@ -142,6 +221,14 @@ def execute(spec_source: str, run: dict[str, Any], out: str) -> dict[str, Any]:
             atomic_write_bytes(d / FAILED, json.dumps(cause, indent=1).encode())
             raise
     result.update(run_id=r.id, kind=r.kind, wall_s=time.perf_counter() - t0, digest=digest)
+    problem = result_problem(result)
+    if problem is not None:  # nothing implausible is marked complete
+        cause = {"run_id": r.id, "error": f"its result {problem}"}
+        atomic_write_bytes(d / FAILED, json.dumps(cause, indent=1).encode())
+        raise RuntimeError(f"{r.id}: its result {problem}")
+    from rl.rollout import checksum
+
+    result["sha256"] = checksum(result)
     atomic_write_bytes(d / DONE, json.dumps(result, indent=1).encode())
     return result
 
@@ -150,11 +237,16 @@ def _train(spec: ExperimentSpec, run: Run, d: Path, out: Path) -> dict[str, Any]
     import torch
 
     from rl.checkpoint import load
-    from rl.train import train
+    from rl.train import RUN_DIR_FILES, train
+    from stewart_pin.outputs import claim_run_dir
 
     torch.set_num_threads(1)
     args = spec.train_args(run.case, run.seed, d)
-    rc = train(args, command=f"stewart-pin sweep (run {run.id}, spec {spec.name!r})")
+    command = f"stewart-pin sweep (run {run.id}, spec {spec.name!r})"
+    # a training's directory, holding this run's own files too (made before train marks it)
+    with claim_run_dir(d, "train", command, "--run-dir", (*RUN_DIR_FILES, *RUN_FILES)):
+        pass
+    rc = train(args, command=command)
     if rc != 0:
         raise RuntimeError(f"stewart-pin train exited with {rc}; see {d / 'log.txt'}")
     best = d / "best_policy.pt"
@@ -612,10 +704,29 @@ def run_sweep(
 ) -> int:
     """Run (or resume) every run of ``spec`` into ``out``; 0 if all complete, 1 if some
     failed or are blocked by a failure, 130 if stopped (KeyboardInterrupt)."""
+    from stewart_pin.outputs import OutputError, claim_run_dir, fail
+
+    claim = claim_run_dir(
+        Path(out), "sweep", f"stewart-pin sweep ({spec.name!r})", "--out", SWEEP_FILES
+    )
+    try:  # checked and locked before any work: a second sweep into it is refused
+        with claim as held:
+            return _run_sweep(spec, held.resolve(), address, num_cpus, sequential, quiet, on_tick)
+    except OutputError as exc:
+        return fail("sweep", exc)
+
+
+def _run_sweep(
+    spec: ExperimentSpec,
+    out: Path,
+    address: str | None,
+    num_cpus: int | None,
+    sequential: bool,
+    quiet: bool,
+    on_tick: Callable[[SweepState], None] | None,
+) -> int:
     from tqdm import tqdm
 
-    out = Path(out).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     log = _Log(out / "sweep.jsonl")
     # the spec of every session is kept; spec.toml is the latest
     atomic_write_bytes(out / "specs" / f"{log.session}.toml", spec.source.encode())
@@ -638,6 +749,13 @@ def run_sweep(
     )
     state = SweepState({r.id: "pending" for r in runs})
     for r in runs:
+        marker = _untrusted_marker(out, r)
+        if marker is not None:
+            print(
+                f"warning: {run_dir(out, r.id) / DONE} {marker}; the run is done again",
+                file=sys.stderr,
+            )
+            log("untrusted", r.id, reason=marker)
         if is_complete(out, r, spec):
             state.status[r.id] = "done"
             state.wall_s[r.id] = json.loads((run_dir(out, r.id) / DONE).read_text())["wall_s"]

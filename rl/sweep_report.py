@@ -21,7 +21,10 @@ of -100 % in the statistics and as "failed" in the tables.
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import shlex
 import sys
 import warnings
 from dataclasses import dataclass
@@ -524,8 +527,7 @@ def report_markdown(
 def main(argv: list[str]) -> int:
     args = tyro.cli(Args, args=argv)
     from rl.experiment import SpecError, load_spec
-    from rl.sweep import build_table, write_table
-    from stewart_pin.outputs import atomic_write_bytes
+    from stewart_pin.outputs import OutputError, claim_run_dir, dir_lock, fail
 
     d = args.sweep_dir
     try:
@@ -533,13 +535,35 @@ def main(argv: list[str]) -> int:
     except SpecError as exc:
         print(f"stewart-pin sweep-report: {d} is not a sweep directory: {exc}", file=sys.stderr)
         return 2
+    out = args.out or d
+    try:  # the sweep's own lock (it writes results.parquet there), and --out's
+        with contextlib.ExitStack() as held:
+            held.enter_context(dir_lock(d, "sweep directory"))
+            if os.path.realpath(out) != os.path.realpath(d):
+                command = "stewart-pin sweep-report " + shlex.join(argv)
+                out = held.enter_context(
+                    claim_run_dir(out, "sweep-report", command, "--out", REPORT_FILES)
+                )
+            return _report(args, spec, d, out)
+    except OutputError as exc:
+        return fail("sweep-report", exc)
+
+
+REPORT_FILES = ("summary.json", "report.md", "*.png")
+"""What ``stewart-pin sweep-report`` writes into its ``--out``."""
+
+
+def _report(args: Args, spec: Any, d: Path, out: Path) -> int:
+    """The report of sweep ``d`` into ``out`` (both locked); the exit code."""
+    from rl.sweep import build_table, write_table
+    from stewart_pin.outputs import atomic_write_bytes
+
     table = build_table(spec, d)
     ev = table[table["kind"] == "evaluation"] if not table.empty else table
     if ev.empty or not (ev["role"] == "test").any():
         print(f"stewart-pin sweep-report: {d} has no complete test evaluation yet", file=sys.stderr)
         return 2
     write_table(spec, d)
-    out = args.out or d
     out.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():  # rliable hands arch a RandomState, which arch deprecates
         warnings.filterwarnings("ignore", category=FutureWarning, module="arch")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -162,7 +163,10 @@ def test_a_model_based_controller_keeps_the_nominal_model_on_a_perturbed_plant(t
     model = env.controller.resolved(ActuatorParams(), plant["inertia"])  # what the simulator does
     assert model.name == "pid+ff+load" and model.inertia == Inertia()
     unguarded = StewartPIDEnv(trajectory=paper_case(run.case), controller="pid+ff+load")
-    assert unguarded.controller.resolved(ActuatorParams(), plant["inertia"]).inertia == plant["inertia"]
+    assert (
+        unguarded.controller.resolved(ActuatorParams(), plant["inertia"]).inertia
+        == plant["inertia"]
+    )
 
 
 TINY_SPEC = """
@@ -437,3 +441,68 @@ def test_compare_reads_the_shipped_study(tmp_path):
         s["seed"] for s in info["seeds"]
     ]
     assert "## The multi-seed study" in (tmp_path / "c" / "report.md").read_text()
+
+
+# ------------------------------------------------------------------ ownership, locks, markers
+def _pid_only(tmp_path: Path) -> Path:
+    spec = tmp_path / "pid.toml"
+    spec.write_text(PID_ONLY.replace('plants = ["friction x2"]', "plants = []"))
+    return spec
+
+
+def test_a_second_sweep_into_one_out_is_refused_in_one_line(tmp_path, capsys):
+    from stewart_pin.cli import main
+    from stewart_pin.outputs import dir_lock
+
+    out = tmp_path / "s"
+    with dir_lock(out):  # the lock a running sweep (or sweep-report) holds
+        assert main(["sweep", str(_pid_only(tmp_path)), "--out", str(out), "--sequential"]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"stewart-pin sweep: --out {out} is in use by another run (pid {os.getpid()}); wait for "
+        "it to finish or choose another directory\n"
+    )
+    assert not out.exists()
+
+
+def test_a_sweep_refuses_another_commands_run_directory(tmp_path, capsys):
+    from stewart_pin.cli import main
+    from stewart_pin.outputs import run_output
+
+    out = tmp_path / "sim"
+    with run_output(out, "stewart-pin simulate --out sim") as stage:
+        (stage / "metrics.json").write_text("{}")
+    before = sorted(p.name for p in out.iterdir())
+    assert main(["sweep", str(_pid_only(tmp_path)), "--out", str(out), "--sequential"]) == 2
+    assert capsys.readouterr().err == (
+        f"stewart-pin sweep: --out {out} is a simulate run directory, not a sweep one: a sweep "
+        "run does not write into it; choose another --out\n"
+    )
+    assert sorted(p.name for p in out.iterdir()) == before
+
+
+def test_a_crafted_done_marker_is_not_trusted_and_the_run_is_done_again(tmp_path, capsys):
+    import tomllib
+
+    from rl.sweep import DONE, build_table, run_dir, run_sweep
+
+    text = PID_ONLY.replace('plants = ["friction x2"]', "plants = []")
+    spec = spec_from_dict(tomllib.loads(text), text)
+    out = tmp_path / "s"
+    assert run_sweep(spec, out, sequential=True, quiet=True) == 0
+    run_id = "eval/case2/pid/test@nominal"
+    marker = run_dir(out, run_id) / DONE
+    good = json.loads(marker.read_text())
+    assert (
+        build_table(spec, out)["max_abs_error_m_1"].iloc[0] == good["rows"][0]["max_abs_error_m_1"]
+    )
+    crafted = json.loads(marker.read_text())  # the digest kept, a PID error of 1 nm
+    crafted["rows"][0] = {**crafted["rows"][0], "max_abs_error_m_1": 1e-9}
+    marker.write_text(json.dumps(crafted))
+    assert build_table(spec, out).empty  # never shown as a result
+    capsys.readouterr()
+    assert run_sweep(spec, out, sequential=True, quiet=True) == 0
+    assert capsys.readouterr().err.splitlines()[0] == (
+        f"warning: {marker.resolve()} fails its checksum (edited or damaged); the run is done again"
+    )
+    assert json.loads(marker.read_text())["rows"] == good["rows"]  # recomputed: the true value
