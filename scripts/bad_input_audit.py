@@ -1052,6 +1052,285 @@ def _policy_matches_checkpoint(run: Path, target: str) -> bool:
         return False
 
 
+# ------------------------------------------------------------------ ownership and trust
+_PID_SPEC = """
+name = "audit-pid"
+cases = [2]
+seeds = [0]
+controllers = ["pid"]
+[train]
+duration_s = 6.0
+[trajectory_sets.validation]
+kind = "sines"
+seeds = [1000]
+[trajectory_sets.test]
+kind = "paper"
+[evaluate]
+trajectory_sets = ["test"]
+plants = []
+"""
+
+
+def _cli(argv: list[str]) -> tuple[int | None, str]:
+    """(exit code, stderr) of ``stewart-pin ARGV`` run in-process (None: an exception)."""
+    from stewart_pin import cli
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            return cli.main(argv), err.getvalue()
+        except SystemExit as exc:
+            return (exc.code if isinstance(exc.code, int) else 2), err.getvalue()
+        except Exception:  # noqa: BLE001 - an escaped exception is a traceback
+            import traceback
+
+            return None, err.getvalue() + traceback.format_exc()
+
+
+def _entry(path: Path) -> tuple:
+    """What stands at ``path``: type, permission bits, contents or link target."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return ("absent",)
+    import stat
+
+    if stat.S_ISLNK(st.st_mode):
+        return ("link", os.readlink(path))
+    if stat.S_ISDIR(st.st_mode):
+        return ("dir", stat.S_IMODE(st.st_mode), tuple(sorted(_snapshot(path).items())))
+    body = path.read_bytes() if stat.S_ISREG(st.st_mode) else None
+    return (stat.S_IFMT(st.st_mode), stat.S_IMODE(st.st_mode), body)
+
+
+def _owned_case(
+    results: list[Case],
+    name: str,
+    argv: list[str],
+    keep: list[Path],
+    refused: bool,
+    *keywords: str,
+    check: Callable[[], bool] | None = None,
+) -> None:
+    """Run ``argv``; 'loss' if anything in ``keep`` changed (or ``check`` fails), else
+    judged as a command-line case (``refused``: it must exit non-zero)."""
+    before = [_entry(p) for p in keep]
+    code, err = _cli(argv)
+    case = Case("ownership", name, argv, tuple(k.lower() for k in keywords))
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    case.detail = f"exit {code}; " + (lines[-1] if lines else "")[:150]
+    if [_entry(p) for p in keep] != before or (check is not None and not check()):
+        case.outcome = "loss"
+    elif code is None or "Traceback (most recent call last)" in err:
+        case.outcome = "traceback"
+    elif not refused:
+        case.outcome = "clear" if code == 0 else "misleading"
+    elif code == 0:
+        case.outcome = "silent"
+    elif len(lines) == 1 and (not keywords or any(k.lower() in err.lower() for k in keywords)):
+        case.outcome = "clear"
+    else:
+        case.outcome = "misleading"
+    results.append(case)
+
+
+def ownership_cases(audit: Audit) -> list[Case]:
+    """Outputs onto what the command does not own (special files, symlinks, other commands'
+    run directories, a user's notes), two sweeps at once, damaged logs at a resume, and
+    edited cache entries and completion markers: 'loss' when something not the command's
+    own changed, 'silent' when an edited value was used."""
+    import stat
+
+    results: list[Case] = []
+    w = audit.work / "own"
+    w.mkdir(parents=True, exist_ok=True)
+    sim_run = audit.work / "sim_run"
+    # ---- special files: a FIFO, and devices of our own (never one under /dev)
+    fifo = w / "pipe"
+    os.mkfifo(fifo)
+    specials = [("a FIFO", fifo)]
+    with contextlib.suppress(PermissionError):  # root only
+        os.mknod(w / "full", stat.S_IFCHR | 0o666, os.makedev(1, 7))  # a /dev/full of our own
+        specials.append(("a character device (like /dev/full)", w / "full"))
+    for label, path in specials:
+        _owned_case(results, f"urdf --out {label}", ["urdf", "--out", str(path)], [path], True,
+                    str(path), "fifo", "device")  # fmt: skip
+        _owned_case(results, f"view --export {label}", ["view", "--export", str(path)], [path],
+                    True, str(path), "fifo", "device")  # fmt: skip
+        _owned_case(results, f"simulate --out {label}", ["simulate", *SIM, "--out", str(path)],
+                    [path], True, str(path), "fifo", "device")  # fmt: skip
+    # ---- permissions of an existing file
+    urdf = w / "robot.urdf"
+    urdf.write_text("old")
+    urdf.chmod(0o644)
+    _owned_case(results, "urdf --out an existing 0644 file keeps 0644", ["urdf", "--out", str(urdf)],
+                [], False, check=lambda: stat.S_IMODE(urdf.stat().st_mode) == 0o644)  # fmt: skip
+    # ---- another command's run directory
+    train_dir = w / "training"
+    train_dir.mkdir()
+    for n in ("checkpoint.pt", "policy.pt", "best_policy.pt", "progress.csv", "eval.csv"):
+        (train_dir / n).write_bytes(b"the training's " + n.encode())
+    _owned_case(results, "simulate --out a training's run directory",
+                ["simulate", *SIM, "--out", str(train_dir)], [train_dir], True, "train")  # fmt: skip
+    _owned_case(results, "evaluate --out a training's run directory",
+                ["evaluate", "--out", str(train_dir)], [train_dir], True, "train")  # fmt: skip
+    _owned_case(results, "compare --out a training's run directory",
+                ["compare", "--case", "2", "--out", str(train_dir)], [train_dir], True, "train")  # fmt: skip
+    _owned_case(results, "train --run-dir a simulate run",
+                ["train", *TINY, "--episodes", "1", "--run-dir", str(sim_run)], [sim_run], True,
+                "simulate")  # fmt: skip
+    _owned_case(results, "train --policy-out a simulate run",
+                ["train", *TINY, "--episodes", "1", "--run-dir", str(w / "t_po"), "--policy-out",
+                 str(sim_run)], [sim_run], True, "simulate")  # fmt: skip
+    # ---- a user's notes in a run directory, a symlinked --out
+    noted = w / "noted"
+    shutil.copytree(sim_run, noted)
+    (noted / "notes.txt").write_text("my notes")
+    _owned_case(results, "simulate --out a run holding a user's notes.txt",
+                ["simulate", *SIM, "--out", str(noted)], [noted / "notes.txt"], False)  # fmt: skip
+    linked = w / "linked_run"
+    shutil.copytree(sim_run, linked)
+    link = w / "latest"
+    link.symlink_to(linked)
+
+    def link_kept() -> bool:
+        again, _ = _cli(["simulate", *SIM, "--out", str(link)])  # a later run works too
+        return again == 0 and link.is_symlink() and not os.path.lexists(w / ".latest.incomplete")
+
+    _owned_case(results, "simulate --out a symlink to an earlier run",
+                ["simulate", *SIM, "--out", str(link)], [link], False, check=link_kept)  # fmt: skip
+    # ---- damaged training logs at a resume
+    run = w / "resume"
+    code, _ = _cli(["train", *TINY, "--episodes", "2", "--run-dir", str(run)])
+    if code == 0:
+        logs = {n: (run / n).read_bytes() for n in ("progress.csv", "eval.csv")}
+        for name, text, label in [
+            ("progress.csv", "episode,global_st", "progress.csv cut inside its header"),
+            ("progress.csv", "%PDF-1.4\ngarbage\n", "garbage progress.csv"),
+            ("eval.csv", "\x00\x01\x02\n", "garbage eval.csv"),
+        ]:
+            (run / name).write_text(text)
+            _owned_case(results, f"train resume with {label}",
+                        ["train", *TINY, "--episodes", "3", "--run-dir", str(run)],
+                        [run / "progress.csv", run / "eval.csv"], True, name)  # fmt: skip
+            for n, body in logs.items():
+                (run / n).write_bytes(body)
+    # ---- the PID-baseline cache: an edited and an implausible entry
+    results += _cache_cases(w)
+    # ---- two sweeps into one --out at once, a crafted DONE.json
+    results += _sweep_cases(w, audit.timeout_s)
+    return results
+
+
+def _cache_cases(w: Path) -> list[Case]:
+    import hashlib
+
+    import rl.rollout as rollout
+    from rl.env import StewartPIDEnv
+
+    results = []
+    cache = w / "cache"
+    old = os.environ.get(rollout.BASELINE_CACHE_ENV)
+    os.environ[rollout.BASELINE_CACHE_ENV] = str(cache)
+    try:
+
+        def env():
+            return StewartPIDEnv(case=2, duration_s=6.0, agent_start_s=4.0)
+
+        fresh = rollout.pid_baseline_max_abs_error_m(env(), 5.0)
+        (path,) = cache.glob("pid-baseline-*.json")
+        good = json.loads(path.read_text())
+
+        def scaled(data):  # x10, the checksum (if any) kept
+            return {**data, "max_abs_error_m": [10 * v for v in data["max_abs_error_m"]]}
+
+        def tiny(data):  # 1e-300 with a checksum made to match
+            content = {k: v for k, v in data.items() if k != "sha256"}
+            content["max_abs_error_m"] = [1e-300] * 6
+            text = json.dumps(content, sort_keys=True, separators=(",", ":"))
+            return {**content, "sha256": hashlib.sha256(text.encode()).hexdigest()}
+
+        for label, edit in [("max_abs_error_m x10", scaled), ("max_abs_error_m 1e-300", tiny)]:
+            path.write_text(json.dumps(edit(good)))
+            case = Case("trust", f"STEWART_PIN_CACHE entry with {label}", [])
+            with contextlib.redirect_stderr(io.StringIO()) as err:
+                try:
+                    value = rollout.pid_baseline_max_abs_error_m(env(), 5.0)
+                    same = bool(np.array_equal(value, fresh))
+                    case.outcome = "clear" if same else "silent"
+                    case.detail = err.getvalue().strip()[:150] or f"used {value.tolist()}"
+                except Exception as exc:  # noqa: BLE001
+                    case.outcome, case.detail = "traceback", f"{type(exc).__name__}: {exc}"[:150]
+            results.append(case)
+    finally:
+        if old is None:
+            os.environ.pop(rollout.BASELINE_CACHE_ENV, None)
+        else:
+            os.environ[rollout.BASELINE_CACHE_ENV] = old
+    return results
+
+
+def _sweep_cases(w: Path, timeout_s: float) -> list[Case]:
+    results = []
+    spec_path = w / "pid.toml"
+    spec_path.write_text(_PID_SPEC)
+    out = w / "sweep"
+    argv = ["sweep", str(spec_path), "--out", str(out), "--sequential", "--quiet"]
+    first = subprocess.Popen([sys.executable, "-m", "stewart_pin", *argv],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline = time.monotonic() + timeout_s
+    while not (out / "sweep.jsonl").exists() and first.poll() is None:
+        if time.monotonic() > deadline:
+            break
+        time.sleep(0.05)
+    spec_before = (out / "spec.toml").read_bytes() if (out / "spec.toml").exists() else None
+    other = w / "other.toml"
+    other.write_text(_PID_SPEC.replace('name = "audit-pid"', 'name = "audit-other"'))
+    case = Case("ownership", "two sweeps into one --out at once", argv)
+    running = first.poll() is None
+    code, err = _cli(["sweep", str(other), "--out", str(out), "--sequential", "--quiet"])
+    try:
+        first.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        first.kill()
+        first.communicate()
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    case.detail = f"first exit {first.returncode}, second exit {code}; " + (lines or [""])[-1][:120]
+    if not running:
+        case.outcome, case.detail = "clear", "the first sweep ended before the second began"
+    elif code == 0:
+        case.outcome = "loss" if (out / "spec.toml").read_bytes() != spec_before else "silent"
+    elif code is None or "Traceback" in err:
+        case.outcome = "traceback"
+    else:
+        case.outcome = "clear" if len(lines) == 1 and "in use" in err else "misleading"
+    results.append(case)
+    # a crafted DONE.json keeping its digest: never shown as a result
+    import tomllib
+
+    from rl.experiment import spec_from_dict
+    from rl.sweep import DONE, build_table, run_dir, run_sweep
+
+    spec = spec_from_dict(tomllib.loads(_PID_SPEC), _PID_SPEC)
+    case = Case("trust", "sweep DONE.json crafted with its digest kept (PID error 1e-9)", [])
+    marker = run_dir(out, "eval/case2/pid/test@nominal") / DONE
+    try:
+        done = json.loads(marker.read_text())
+        true = done["rows"][0]["max_abs_error_m_1"]
+        done["rows"][0]["max_abs_error_m_1"] = 1e-9
+        marker.write_text(json.dumps(done))
+        with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+            run_sweep(spec, out, sequential=True, quiet=True)
+        table = build_table(spec, out)
+        shown = table["max_abs_error_m_1"].iloc[0] if not table.empty else None
+        case.outcome = "clear" if shown == true else "silent"
+        case.detail = f"table shows {shown} m (true {true} m)"
+    except Exception as exc:  # noqa: BLE001
+        case.outcome, case.detail = "traceback", f"{type(exc).__name__}: {exc}"[:150]
+    results.append(case)
+    return results
+
+
 # ------------------------------------------------------------------ main
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -1103,6 +1382,7 @@ def main(argv: list[str] | None = None) -> int:
         for case in audit.cases:
             judge(case, args.timeout_s, errors)
         cases = audit.cases + ([] if args.no_faults else fault_cases(audit))
+        cases += ownership_cases(audit)
         wall = time.perf_counter() - t0
     finally:
         os.chdir(cwd)

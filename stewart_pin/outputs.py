@@ -377,9 +377,13 @@ def run_kind(out: str | Path, what: str = "--out") -> str | None:
 def _refuse_other_kind(out: Path, what: str, found: str | None, kind: str) -> None:
     if found is not None and found != kind:
         raise OutputError(
-            f"{what} {out} is a {found} run directory, not a {kind} one: a {kind} run does not "
-            f"write into it; choose another {what}"
+            f"{what} {out} is {_a(found)} run directory, not {_a(kind)} one: {_a(kind)} run "
+            f"does not write into it; choose another {what}"
         )
+
+
+def _a(word: str) -> str:
+    return f"{'an' if word[:1] in 'aeiou' else 'a'} {word}"
 
 
 def _entries(out: Path) -> list[str]:

@@ -245,8 +245,8 @@ def test_evaluate_refuses_a_training_run_directory(tmp_path, capsys):
     (run / "progress.csv").write_text("episode\n1\n")
     assert cli.main(["evaluate", "--out", str(run)]) == 2
     assert capsys.readouterr().err == (
-        f"stewart-pin evaluate: --out {run} is a train run directory, not a evaluate one: a "
-        "evaluate run does not write into it; choose another --out\n"
+        f"stewart-pin evaluate: --out {run} is a train run directory, not an evaluate one: "
+        "an evaluate run does not write into it; choose another --out\n"
     )
     assert sorted(os.listdir(run)) == ["checkpoint.pt", "progress.csv"]
 
