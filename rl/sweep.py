@@ -7,6 +7,8 @@ speed-up benchmark, ``benchmarks/sweep_speedup.py``, and a way to debug one run)
 
 The output directory::
 
+    run.json             the directory's kind (``sweep``; a sweep refuses another command's
+                         directory, and ``.OUT.lock`` beside it is held while one runs)
     spec.toml            the spec of the latest session (specs/ keeps every session's)
     sweep.jsonl          one line per event: run started / done / failed / skipped / stopped
     runs/<run id>/       each run's own directory: a ``stewart-pin train`` run directory for
@@ -17,7 +19,8 @@ The output directory::
     runs/<run id>/INPUTS.json  what the run is made from (the spec's part that decides it)
     runs/<run id>/log.txt      everything the run printed
     runs/<run id>/DONE.json    the completion marker, written atomically and last: a run is
-                               complete only once it exists (it holds the run's result)
+                               complete only once it exists (it holds the run's result,
+                               the digest of its inputs and a checksum of both)
     runs/<run id>/FAILED.json  the cause of the run's last failure
     results.parquet      one row per run x evaluation (``rl.sweep.build_table``)
 
