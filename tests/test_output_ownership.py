@@ -33,6 +33,7 @@ from stewart_pin.outputs import (
     atomic_write_bytes,
     check_output_path,
     claim_run_dir,
+    dir_lock,
     run_command,
     run_kind,
     run_output,
@@ -274,6 +275,23 @@ def test_a_damaged_manifest_is_refused_not_replaced(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith(f"stewart-pin simulate: --out {out}: its run.json cannot be read (")
     assert err.count("\n") == 1 and (out / MANIFEST).read_text() == "{cut"
+
+
+# ------------------------------------------------------------------ locks
+@pytest.mark.parametrize(
+    "argv",
+    [["simulate"], ["evaluate"], ["compare", "--case", "2"], ["report"]],
+    ids=lambda a: a[0],
+)
+def test_a_second_writer_of_a_run_directory_is_refused(tmp_path, capsys, argv):
+    out = tmp_path / "r"
+    with dir_lock(out):  # the lock the first writer holds (beside the directory)
+        assert cli.main([*argv, "--out", str(out)]) == 2
+    assert capsys.readouterr().err == (
+        f"stewart-pin {argv[0]}: --out {out} is in use by another run (pid {os.getpid()}); "
+        "wait for it to finish or choose another directory\n"
+    )
+    assert not out.exists()
 
 
 # ------------------------------------------------------------------ a user's files

@@ -506,3 +506,19 @@ def test_a_crafted_done_marker_is_not_trusted_and_the_run_is_done_again(tmp_path
         f"warning: {marker.resolve()} fails its checksum (edited or damaged); the run is done again"
     )
     assert json.loads(marker.read_text())["rows"] == good["rows"]  # recomputed: the true value
+
+
+def test_sweep_report_is_refused_while_the_sweep_holds_its_directory(tmp_path, capsys):
+    from stewart_pin.cli import main
+    from stewart_pin.outputs import dir_lock
+
+    d = tmp_path / "s"
+    d.mkdir()
+    (d / "spec.toml").write_text(PID_ONLY)
+    with dir_lock(d):  # a sweep running into it
+        assert main(["sweep-report", str(d)]) == 2
+    assert capsys.readouterr().err == (
+        f"stewart-pin sweep-report: sweep directory {d} is in use by another run (pid "
+        f"{os.getpid()}); wait for it to finish or choose another directory\n"
+    )
+    assert sorted(p.name for p in d.iterdir()) == ["spec.toml"]
