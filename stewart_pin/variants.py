@@ -95,5 +95,5 @@ STANDARD_VARIANTS: dict[str, PlantVariant] = {
         ),
     )
 }
-"""The perturbations of issue 10: payload ±30 %, bulk modulus ±30 %, supply pressure −20 %,
+"""The perturbed plants of the multi-seed study: payload ±30 %, bulk modulus ±30 %, supply pressure −20 %,
 valve bandwidth −30 %, rated flow ±10 %, friction (viscous and Coulomb) ×2."""
