@@ -28,7 +28,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = ("README.md", "docs")
 PACKAGES = ("stewart_pin", "rl", "viz")
-_MONTHS = r"(?:jan|feb|mar|apr|may|jun|jul|aug|sep|sept|oct|nov|dec)[a-z]*\.?"
+# month names and their abbreviations as whole words ("may" left out: "10 may be")
+_MONTHS = (
+    r"(?:jan(?:uary)?|feb(?:ruary)?|mar(?:ch)?|apr(?:il)?|june?|july?|aug(?:ust)?"
+    r"|sep(?:t(?:ember)?)?|oct(?:ober)?|nov(?:ember)?|dec(?:ember)?)\b\.?"
+)
 
 
 @dataclass(frozen=True)
@@ -47,7 +51,7 @@ RULES: tuple[Rule, ...] = (
     _rule("an issue number", r"\b(?:issues?|pull request|PR)[-\s]*#?\d+", docstrings=True),
     _rule("a session", r"\bsessions?\b"),
     _rule("what was retrained", r"\bre-?train(?:ed|ing|s)?\b", docstrings=True),
-    _rule("a calendar date", rf"\b\d{{1,2}}(?:st|nd|rd|th)?\s+{_MONTHS}(?!\w)(?:\s+\d{{4}})?"),
+    _rule("a calendar date", rf"\b\d{{1,2}}(?:st|nd|rd|th)?\s+{_MONTHS}(?:\s+\d{{4}})?"),
     _rule("a calendar date", rf"\b{_MONTHS}\s+\d{{1,2}}(?:st|nd|rd|th)?\b(?:,?\s+\d{{4}})?"),
     _rule("a calendar date", r"\b20\d\d-[01]\d-[0-3]\d\b"),
     _rule("who ran it", r"\b(?:developers?|engineers?|colleagues?|teammates?)\b"),
@@ -82,7 +86,8 @@ class Hit:
     rule: str
 
     def __str__(self) -> str:
-        return f'{self.path.relative_to(ROOT)}:{self.line}: "{self.text}" ({self.rule})'
+        where = self.path.relative_to(ROOT) if self.path.is_relative_to(ROOT) else self.path
+        return f'{where}:{self.line}: "{self.text}" ({self.rule})'
 
 
 def _mask(text: str) -> str:
@@ -156,7 +161,9 @@ def main(argv: list[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 1
-    print(f"check_docs_words: {len(pages())} pages and the docstrings of {', '.join(PACKAGES)} clean")
+    print(
+        f"check_docs_words: {len(pages())} pages and the docstrings of {', '.join(PACKAGES)} clean"
+    )
     return 0
 
 

@@ -171,12 +171,12 @@ def render(
         worst = np.asarray(d["worst_reduction"], dtype=float)
         err = np.max(np.asarray(d["max_abs_error_m"], dtype=float), axis=1)
         met = sum(meets_bar(float(w)) for w in worst)
-        text = (
+        spread = (
             f"{_mm(float(np.median(err)))} mm, {_pct(float(np.median(worst)))} "
             f"({_pct(float(worst.min()))} … {_pct(float(worst.max()))})"
         )
         ddpg_cells.append(
-            _bold(f"{text}; {met} of {len(worst)} seeds meet it", True) if met else text
+            _bold(f"{spread}; {met} of {len(worst)} seeds meet it", True) if met else spread
         )
     n_seeds = seeds[1] if seeds[1] == seeds[2] else f"{seeds[1]} / {seeds[2]}"
     rows.append(

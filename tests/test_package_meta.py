@@ -82,7 +82,9 @@ def test_version_is_the_newest_release_everywhere():
         "CITATION.cff": str(cff["version"]),
         "docs/citing.md": bibtex[0] if len(bibtex) == 1 else bibtex,
         "CHANGELOG.md": newest,
-    } == dict.fromkeys(("pyproject.toml", "CITATION.cff", "docs/citing.md", "CHANGELOG.md"), VERSION)
+    } == dict.fromkeys(
+        ("pyproject.toml", "CITATION.cff", "docs/citing.md", "CHANGELOG.md"), VERSION
+    )
     assert str(cff["date-released"]) == date
 
 
