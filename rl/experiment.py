@@ -20,7 +20,7 @@ naming it); :meth:`ExperimentSpec.runs` expands it into the :class:`Run` s that
 
 Controllers are names: ``pid`` (the paper's 8000, 0.1, 0.1), ``best_fixed`` (the search's
 gains), ``ddpg_pid`` (one policy per seed), and any other name is handed to the env as its
-``controller`` option (the model-based controllers of the feedforward issue) under the
+``controller`` option (the model-based controllers of :mod:`stewart_pin.controllers`) under the
 paper's PID gains; a name the env does not know is an error at load time.
 """
 

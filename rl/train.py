@@ -62,9 +62,9 @@ def fast_ddpg() -> DDPGConfig:
     """DDPG settings that reach the bars inside this project's 30-minute CPU budget.
 
     The paper's Table 2 (``DDPGConfig.paper()``, which these settings start from) trained 1395 episodes for 4-5 h on a
-    GPU. On two shared CPU cores that is out of reach, so the shipped policies were
-    trained with: 256-unit layers and batch 128 (4x cheaper updates), Adam at 1e-3 for
-    both networks (RMSprop at 1e-4 / 5e-5 moves a Q of order 1e3 by 5e-5 per update),
+    GPU. On a CPU that is out of reach, so the shipped policies are trained with:
+    256-unit layers and batch 128 (4x cheaper updates), Adam at 1e-3 for both networks
+    (RMSprop at 1e-4 / 5e-5 moves a Q of order 1e3 by 5e-5 per update),
     rewards scaled by 1e-2 before they reach the critic (``reward_scale``), gamma 0.9
     (the loop's response to a gain change settles within a few 0.02 s steps), and OU
     noise with 'variance' 1 (decay 1e-4 per step, as in the paper) and a mean attraction

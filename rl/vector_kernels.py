@@ -2,7 +2,7 @@
 
 After the plants' compiled step, every plant that stepped needs its reference, error,
 observation, reward terms and flags: a few dozen small array operations per step in
-NumPy (with the info dict, 45–48 µs per plant and step on this loaded machine, a
+NumPy (with the info dict, 45–48 µs per plant and step on a loaded machine, a
 quarter of the batch's step; 14–15 µs with this loop and one info buffer,
 ``benchmarks/bench_vector_step.py``).  :func:`finish_rows`
 does them in one compiled loop over plants with the arithmetic of :func:`rl.env.reward_terms`

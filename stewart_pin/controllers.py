@@ -67,7 +67,7 @@ feedforward inverts a *shaped* reference instead (``preview_mode``):
     it, along an S-curve whose acceleration is continuous.  A window of zero mean keeps
     linear pieces of the reference as they are and costs a smooth one almost nothing
     (a sine's amplitude falls by ``(ωw)²/12``: 3·10⁻⁵ for the paper's case 2 at 12 ms),
-    so away from the steps the feedforward is today's.  The price is a lead at the step:
+    so away from the steps the feedforward is that of the reference itself.  The price is a lead at the step:
     a ramp of slope ``Δv`` smoothed by the window lies ``Δv w/6`` above the ramp at the
     step, the error the shaped start trades for the ~25 ms lag, and it falls on both
     sides of the step (before it the pistons move while the reference holds).  The
