@@ -27,7 +27,6 @@ import argparse
 import difflib
 import json
 import sys
-import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -71,7 +70,9 @@ def ladder_errors_m(cases: Sequence[int] = CASES) -> dict[int, dict[str, np.ndar
 
 
 def load_study(study_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The study's ``summary.json`` and ``spec.toml``, with a one-line error when missing."""
+    """The study's ``summary.json`` and its training as its ``spec.toml`` resolves it
+    (``{"episodes": {case: n}, "recipe": name or None}``), with a one-line error when a
+    file is missing."""
     summary_path, spec_path = study_dir / "summary.json", study_dir / "spec.toml"
     for path in (summary_path, spec_path):
         if not path.is_file():
@@ -80,13 +81,19 @@ def load_study(study_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
                 "scripts/ship_study.py)"
             )
     summary = json.loads(summary_path.read_text())
-    spec = tomllib.loads(spec_path.read_text())
+    from rl.experiment import load_spec
+
+    spec = load_spec(spec_path)
+    training = {
+        "episodes": {c: spec.train_args(c, 0, study_dir / "unused").episodes for c in CASES},
+        "recipe": spec.recipe,
+    }
     for case in CASES:
         have = summary.get("per_case", {}).get(str(case), {})
         missing = [c for c in ("pid", "best_fixed", "ddpg_pid") if c not in have]
         if missing:
             raise SystemExit(f"readme_tables: {summary_path} has no {missing} for case {case}")
-    return summary, spec
+    return summary, training
 
 
 def _pct(x: float) -> str:
@@ -128,7 +135,7 @@ def paper_worst_reduction(case: int) -> float:
 
 def render(
     summary: Mapping[str, Any],
-    spec: Mapping[str, Any],
+    training: Mapping[str, Any],
     ladder: Mapping[int, Mapping[str, np.ndarray]],
     paper: Mapping[int, float],
 ) -> str:
@@ -144,8 +151,13 @@ def render(
                 "on another plant; rerun it (rl/policies/study/spec.toml says how)"
             )
     seeds = {case: len(per[case]["ddpg_pid"]["seeds"]) for case in CASES}
-    train = spec.get("train", {})
-    episodes = train.get("episodes", "?")
+    per_case_episodes = training["episodes"]
+    episodes = (
+        per_case_episodes[1]
+        if per_case_episodes[1] == per_case_episodes[2]
+        else f"{per_case_episodes[1]} / {per_case_episodes[2]}"
+    )
+    recipe = f", recipe `{training['recipe']}`" if training.get("recipe") else ""
 
     def cell(err: np.ndarray, base: np.ndarray) -> str:
         worst = float(np.min(1.0 - err / base))
@@ -180,7 +192,7 @@ def render(
         )
     n_seeds = seeds[1] if seeds[1] == seeds[2] else f"{seeds[1]} / {seeds[2]}"
     rows.append(
-        f"| DDPG-PID, median (range) of {n_seeds} seeds × {episodes} episodes | "
+        f"| DDPG-PID{recipe}, median (range) of {n_seeds} seeds × {episodes} episodes | "
         + " | ".join(ddpg_cells)
         + " |"
     )
@@ -238,8 +250,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--readme", type=Path, default=README)
     parser.add_argument("--study", type=Path, default=STUDY, help="the study's directory")
     args = parser.parse_args(argv)
-    summary, spec = load_study(args.study)
-    block = render(summary, spec, ladder_errors_m(), {c: paper_worst_reduction(c) for c in CASES})
+    summary, training = load_study(args.study)
+    block = render(
+        summary, training, ladder_errors_m(), {c: paper_worst_reduction(c) for c in CASES}
+    )
     current = args.readme.read_text()
     wanted = splice(current, block)
     if args.check:

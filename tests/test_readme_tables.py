@@ -101,7 +101,8 @@ def test_render_from_a_made_up_study():
         "probability_of_improvement": {"value": 0.75, "ci": [0.5, 1.0]},
     }
     ladder = _fake_ladder(pid)
-    text = rt.render(summary, {"train": {"episodes": 7}}, ladder, {1: 0.2, 2: 0.198})
+    training = {"episodes": {1: 7, 2: 7}, "recipe": "bar-v9"}
+    text = rt.render(summary, training, ladder, {1: 0.2, 2: 0.198})
     rows = {
         line.split(" | ")[0].strip("| "): line
         for line in text.splitlines()
@@ -109,7 +110,7 @@ def test_render_from_a_made_up_study():
     }
     assert rows["PID (8000, 0.1, 0.1), the paper's baseline"].endswith("| 1.000 mm | 4.000 mm |")
     assert "| 0.850 mm, 15.0 % | 3.400 mm, 15.0 % |" in rows["best fixed gains in the agent's box"]
-    ddpg = rows["DDPG-PID, median (range) of 3 seeds × 7 episodes"]
+    ddpg = rows["DDPG-PID, recipe `bar-v9`, median (range) of 3 seeds × 7 episodes"]
     assert ddpg.count("**0.750 mm, 25.0 % (10.0 % … 30.0 %); 2 of 3 seeds meet it**") == 1
     assert "**3.000 mm, 25.0 % (10.0 % … 30.0 %); 2 of 3 seeds meet it**" in ddpg
     assert rows["paper: DDPG-PID (against its own PID)"].endswith("| **20.0 %** | 19.8 % |")
@@ -158,12 +159,12 @@ def test_check_fails_with_a_diff_on_a_stale_block_and_the_rewrite_fixes_it(
 def test_a_study_made_on_another_plant_is_refused(monkeypatch):
     pid = _study_pid_m()
     moved = {c: pid[c] + (2 * rt.PID_AGREEMENT_M if c == 2 else 0.0) for c in rt.CASES}
-    summary, spec = rt.load_study(rt.STUDY)
+    summary, training = rt.load_study(rt.STUDY)
     with pytest.raises(
         SystemExit,
         match=r"case 2: the ladder's PID errors differ from the shipped study's by 2e-07 m",
     ):
-        rt.render(summary, spec, _fake_ladder(moved), {1: 0.2, 2: 0.2})
+        rt.render(summary, training, _fake_ladder(moved), {1: 0.2, 2: 0.2})
 
 
 def test_missing_markers_and_a_missing_study_are_one_line_errors(tmp_path):
