@@ -66,7 +66,8 @@ RULES: tuple[Rule, ...] = (
         "a was/now narrative",
         r"\bno longer\b|\bused to be\b|\bchanged (?:after|since|in)\b|\bwhat changed\b"
         r"|\bsince (?:version |v)?\d+\.\d+|\bformer(?:ly)?\b|\bpreviously\b"
-        r"|\bthe (?:previous|earlier|old) (?:version|plant|code|kernel|policies|policy)\b",
+        r"|\bthe (?:previous|earlier|old) (?:version|plant|code|kernel|policies|policy)\b"
+        r"|\bnow the default\b|\ban earlier (?:model|run|version|plant|code)\b",
     ),
     _rule("a commit as the baseline of a story", r"\b(?:main|the code) before (?:this|the|it)\b"),
 )

@@ -50,6 +50,8 @@ def test_readme_docs_and_docstrings_tell_no_history():
         ("which is no longer the default", "a was/now narrative"),
         ('!!! note "What changed since 0.1.0"', "a was/now narrative"),
         ("the former 0.5 ms step", "a was/now narrative"),
+        ("`--select-on validation`, now the default", "a was/now narrative"),
+        ("an earlier model ended at 4.9 MPa", "a was/now narrative"),
         ("Main before this change (029f6d7)", "a commit as the baseline of a story"),
     ],
 )
