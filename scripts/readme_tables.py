@@ -71,7 +71,7 @@ def ladder_errors_m(cases: Sequence[int] = CASES) -> dict[int, dict[str, np.ndar
 
 def load_study(study_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """The study's ``summary.json`` and its training as its ``spec.toml`` resolves it
-    (``{"episodes": {case: n}, "recipe": name or None}``), with a one-line error when a
+    (``{"episodes": {case: n}, "recipe": Markdown of its name(s) or None}``), with a one-line error when a
     file is missing."""
     summary_path, spec_path = study_dir / "summary.json", study_dir / "spec.toml"
     for path in (summary_path, spec_path):
@@ -84,9 +84,17 @@ def load_study(study_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     from rl.experiment import load_spec
 
     spec = load_spec(spec_path)
+    recipe: str | None = spec.recipe
+    if recipe == "default":  # each case's default recipe
+        from rl.recipes import DEFAULT_RECIPES
+
+        names = [DEFAULT_RECIPES[c] for c in CASES]
+        recipe = " / ".join(f"`{n}`" for n in dict.fromkeys(names))
+    elif recipe is not None:
+        recipe = f"`{Path(recipe).stem if recipe.endswith('.toml') else recipe}`"
     training = {
         "episodes": {c: spec.train_args(c, 0, study_dir / "unused").episodes for c in CASES},
-        "recipe": spec.recipe,
+        "recipe": recipe,
     }
     for case in CASES:
         have = summary.get("per_case", {}).get(str(case), {})
@@ -157,7 +165,7 @@ def render(
         if per_case_episodes[1] == per_case_episodes[2]
         else f"{per_case_episodes[1]} / {per_case_episodes[2]}"
     )
-    recipe = f", recipe `{training['recipe']}`" if training.get("recipe") else ""
+    recipe = f", recipe {training['recipe']}" if training.get("recipe") else ""
 
     def cell(err: np.ndarray, base: np.ndarray) -> str:
         worst = float(np.min(1.0 - err / base))

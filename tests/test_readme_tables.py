@@ -101,7 +101,7 @@ def test_render_from_a_made_up_study():
         "probability_of_improvement": {"value": 0.75, "ci": [0.5, 1.0]},
     }
     ladder = _fake_ladder(pid)
-    training = {"episodes": {1: 7, 2: 7}, "recipe": "bar-v9"}
+    training = {"episodes": {1: 7, 2: 7}, "recipe": "`bar-v9`"}
     text = rt.render(summary, training, ladder, {1: 0.2, 2: 0.198})
     rows = {
         line.split(" | ")[0].strip("| "): line
