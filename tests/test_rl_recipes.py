@@ -47,7 +47,7 @@ def test_every_shipped_recipe_sets_what_its_file_says(name):
         got = _get(args, key)
         assert got == (tuple(value) if isinstance(value, list) else value), key
     default = Args()
-    assert args.episodes == default.episodes and args.seed == default.seed
+    assert args.seed == default.seed and args.duration_s == default.duration_s
     if "ddpg.noise.decay_rate" in flat:
         assert args.ddpg.noise.initial_sigma == default.ddpg.noise.initial_sigma
     assert args.config == name
