@@ -53,7 +53,7 @@ for _id, _reg in _REGISTRATIONS.items():
     if _id not in gym.registry:
         gym.register(
             id=_id,
-            entry_point="rl.env:StewartPIDEnv",
+            entry_point="rl.env:make_registered",
             vector_entry_point="rl.vector_env:StewartPIDVectorEnv",
             reward_threshold=SOLVED_RETURNS[_id],
             **_reg,

@@ -48,6 +48,22 @@ ERROR_SCALE_M = {1: 5e-4, 2: 5e-3}
 error (Section 4.2: 0.45 mm and 5.3 mm), so the observations are O(1) in both cases."""
 
 
+def make_registered(**kwargs: Any) -> gym.Env:
+    """The registered ids' entry point: :class:`StewartPIDEnv` with ``render_mode`` checked
+    first. Given the class itself, ``gymnasium.make`` inspects ``render_mode`` before the
+    env can (``render_mode=5`` is an AttributeError inside Gymnasium); this function has no
+    ``metadata``, so the check is the env's own one-line error. ``"rgb_array_list"`` is the
+    ``RenderCollection`` of ``"rgb_array"``, as ``gymnasium.make`` would give."""
+    mode = kwargs.get("render_mode")
+    if isinstance(mode, str) and mode.endswith("_list"):
+        from gymnasium.wrappers import RenderCollection
+
+        base = mode.removesuffix("_list")
+        if base in StewartPIDEnv.metadata["render_modes"]:
+            return RenderCollection(StewartPIDEnv(**{**kwargs, "render_mode": base}))
+    return StewartPIDEnv(**kwargs)
+
+
 def task_kwargs(case: int) -> dict[str, Any]:
     """The env arguments of the trained task of ``case`` (what ``TASK_IDS[case]`` makes)."""
     scale = ERROR_SCALE_M[case]
@@ -132,10 +148,19 @@ def gains_from_action(
     :meth:`GainBox.to_gains`); order kp1..6, ki1..6, kd1..6.
     Raises ParameterError (a ValueError) for a wrong shape, a non-finite value or a value outside [-1, 1].
     """
+    if action is None or isinstance(action, str | bytes):
+        raise ParameterError(f"action must be 18 numbers in [-1, 1], got {action!r}")
     try:
-        a = np.asarray(action, dtype=np.float64)
+        raw = np.asarray(action)
     except (TypeError, ValueError):
         raise ParameterError(f"action must be 18 numbers, got {action!r}") from None
+    if raw.dtype.kind == "c":  # NumPy would drop the imaginary parts with only a warning
+        raise ParameterError(
+            f"action must be 18 real numbers, got a complex array of shape {raw.shape}"
+        )
+    if raw.dtype.kind not in "iuf":
+        raise ParameterError(f"action must be 18 numbers, got {action!r}")
+    a = raw.astype(np.float64, copy=False)
     if a.shape != (18,):
         raise ParameterError(f"action must have shape (18,), got {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -518,8 +543,10 @@ class StewartPIDEnv(gym.Env):
         privileged_observation: bool = False,
     ) -> None:
         super().__init__()
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
+        if render_mode is not None and (
+            not isinstance(render_mode, str) or render_mode not in self.metadata["render_modes"]
+        ):
+            raise ParameterError(
                 f"render_mode = {render_mode!r}; expected None or one of {self.metadata['render_modes']}"
             )
         self.render_mode = render_mode

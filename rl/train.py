@@ -51,6 +51,7 @@ from rl.env import (
 )
 from rl.noise import NoiseConfig
 from rl.selection import SELECTION_RULES, ValidationSet
+from stewart_pin.validation import ParameterError, Range, validate
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -324,10 +325,36 @@ def with_pid_reward_weights(args: Args, pid_peak_error_m: np.ndarray) -> Args:
     return dataclasses.replace(args, reward=dataclasses.replace(args.reward, error_weights=weights))
 
 
+MAX_EPISODES = 100_000
+"""Most episodes of one training: 72 times the paper's 1395 (its Table 2 run, 4-5 h on a
+GPU), so a typo (``episodes = 1e9``) is refused up front instead of running for years."""
+MAX_SEED = 2**32 - 1
+"""Largest seed: the width every seeded generator here accepts (NumPy, PyTorch, Gymnasium)."""
+MAX_TORCH_THREADS = 1024
+_TYPED = {"seed": Range(ge=0), "agent_start_s": Range(ge=0), "initial_gains": Range(ge=0)}
+
+
 def check_args(args: Args) -> str | None:
-    """What is wrong with the options (one line naming the value and its limit), or None."""
+    """What is wrong with the options (one line naming the value and its limit), or None.
+
+    Every field is first checked against its annotation (an integer field takes only
+    integers, a float field only finite numbers: what a TOML spec's ``[train]`` table can
+    get wrong that the command line cannot), then each option against its limits."""
+    try:
+        validate(args, _TYPED)
+    except ParameterError as exc:
+        return _as_option(str(exc))
     if args.case not in (1, 2):
         return f"--case must be 1 or 2, got {args.case}"
+    if args.episodes > MAX_EPISODES:
+        return (
+            f"--episodes must be <= {MAX_EPISODES} (72x the paper's 1395-episode run), "
+            f"got {args.episodes}"
+        )
+    if args.seed > MAX_SEED:
+        return f"--seed must lie in [0, 2**32 - 1 = {MAX_SEED}], got {args.seed}"
+    if not 1 <= args.torch_threads <= MAX_TORCH_THREADS:
+        return f"--torch-threads must lie in [1, {MAX_TORCH_THREADS}], got {args.torch_threads}"
     if args.episodes < 0:
         return f"--episodes must be >= 0, got {args.episodes}"
     if args.episode_steps < 1:
@@ -342,6 +369,10 @@ def check_args(args: Args) -> str | None:
         return f"--select-on must be one of {sorted(SELECTION_RULES)}, got {args.select_on!r}"
     if args.num_envs < 1:
         return f"--num-envs must be >= 1, got {args.num_envs}"
+    from rl.vector_env import MAX_NUM_ENVS
+
+    if args.num_envs > MAX_NUM_ENVS:
+        return f"--num-envs must be <= {MAX_NUM_ENVS}, got {args.num_envs}"
     if args.num_envs > 1 and args.reward.step_peaks:
         return (
             "--reward.k-peak, --reward.k-worst-peak and --reward.k-excess need --num-envs 1 "
@@ -352,6 +383,69 @@ def check_args(args: Args) -> str | None:
             f"--updates-per-step must be 0, a whole number or 1/k for a whole k, "
             f"got {args.updates_per_step}"
         )
+    return _duration_problem(args) or _initial_gains_problem(args) or device_problem(args.ddpg)
+
+
+def _as_option(message: str) -> str:
+    """A validator message about ``Args.some_field`` as one about ``--some-field``."""
+    head, sep, rest = message.partition(" = ")
+    if head.startswith("Args."):
+        head = "--" + head.removeprefix("Args.").replace("_", "-")
+    return head + sep + rest
+
+
+def _duration_problem(args: Args) -> str | None:
+    """The trajectory must reach past its motion start: the metric's window begins there."""
+    from stewart_pin.trajectories import TrajectoryError, paper_case
+
+    try:
+        motion_start_s = paper_case(args.case).motion_start_s
+    except TrajectoryError:
+        return None  # the env's own check names it
+    if args.duration_s > 0 and not args.duration_s > motion_start_s:
+        return (
+            f"--duration-s must be > the motion start {motion_start_s:g} s of case {args.case} "
+            f"(the errors are measured from there), got {args.duration_s:g}"
+        )
+    return None
+
+
+def _initial_gains_problem(args: Args) -> str | None:
+    if args.initial_gains is None or args.ddpg.initial_action is not None:
+        return None
+    for name, gain in zip(("kp", "ki", "kd"), args.initial_gains, strict=True):
+        low, high = getattr(args.gain_box, name)
+        if not low <= gain <= high:
+            return (
+                f"--initial-gains {name} = {gain:g} lies outside the gain box [{low:g}, "
+                f"{high:g}] (--gain-box.{name})"
+            )
+    return None
+
+
+def device_problem(config: DDPGConfig) -> str | None:
+    """Why ``config.device`` cannot be used on this machine (one line), or None."""
+    name = config.device
+    if name in ("auto", "cpu"):
+        return None
+    import torch
+
+    try:
+        device = torch.device(name)
+    except (RuntimeError, TypeError):
+        return f"--ddpg.device {name!r} is not a PyTorch device: auto, cpu, cuda, cuda:N or mps"
+    if device.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            return f"--ddpg.device {name!r}: this machine's PyTorch sees no CUDA device; use cpu or auto"
+        if device.index is not None and device.index >= count:
+            return (
+                f"--ddpg.device {name!r}: only {count} CUDA device(s), cuda:0 to cuda:{count - 1}"
+            )
+    elif device.type == "mps" and not torch.backends.mps.is_available():
+        return f"--ddpg.device {name!r}: MPS is not available here; use cpu or auto"
+    elif device.type not in ("cuda", "mps"):
+        return f"--ddpg.device {name!r}: only auto, cpu, cuda, cuda:N or mps are supported"
     return None
 
 

@@ -44,6 +44,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 
 from rl.env import REWARD_TERMS, StewartPIDEnv
+from stewart_pin.validation import Range, check_number
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -75,6 +76,12 @@ SIMD_MIN_PLANTS = 10
 costs as much or more per plant-step than the loop over plants (one core, case 2, ms per
 plant-step SIMD vs loop: 0.91 vs 0.29 at 2 plants, 0.42 vs 0.24 at 4, 0.23 vs 0.22 at 8,
 0.16 vs 0.24 at 12, 0.13 vs 0.25 at 16; ``python benchmarks/bench_vector_paths.py``)."""
+
+MAX_NUM_ENVS = 1024
+"""Most plants of one vector env: each holds about 4.7 MB once reset (its simulator, model
+data and buffers; measured over 200 plants), so 1024 plants take about 5 GB and 2 s to
+build (one core; ``num_envs=10**7`` would ask for 47 TB). Checked before any plant is
+built."""
 
 
 class StewartPIDVectorEnv(gym.vector.VectorEnv):
@@ -116,8 +123,9 @@ class StewartPIDVectorEnv(gym.vector.VectorEnv):
         if simd not in (None, True, False):
             raise ValueError(f"simd must be True, False or None, got {simd!r}")
         self._simd_wanted = simd
-        if int(num_envs) < 1:
-            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        check_number(
+            "StewartPIDVectorEnv", "num_envs", num_envs, Range(ge=1, le=MAX_NUM_ENVS), integer=True
+        )
         n = self.num_envs = int(num_envs)
         if env_kwargs is not None and len(env_kwargs) != n:
             raise ValueError(f"env_kwargs has {len(env_kwargs)} entries for num_envs = {n}")
