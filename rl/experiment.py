@@ -162,6 +162,11 @@ class ExperimentSpec:
             raise SpecError(f"cases = {list(self.cases)} must be a non-empty subset of [1, 2]")
         if not self.seeds or len(set(self.seeds)) != len(self.seeds):
             raise SpecError(f"seeds = {list(self.seeds)} must be non-empty and distinct")
+        from rl.train import MAX_SEED
+
+        for seed in self.seeds:
+            if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+                raise SpecError(f"seeds: {seed!r} is not an integer in [0, {MAX_SEED}]")
         if "pid" not in self.controllers:
             raise SpecError(
                 f"controllers = {list(self.controllers)} must include 'pid' (every reduction is "
@@ -284,7 +289,7 @@ class ExperimentSpec:
                 raise SpecError(f"recipe = {self.recipe!r}: {exc}") from None
         base = _replace(base, self.train, "train")
         vset = self.trajectory_sets[self.validation]
-        return dataclasses.replace(
+        args = dataclasses.replace(
             base,
             case=case,
             seed=seed or 0,
@@ -294,6 +299,14 @@ class ExperimentSpec:
             quiet=True,
             torch_threads=1,
         )
+        from rl.train import check_args
+
+        problem = check_args(args)  # the command's own checks, before any run starts
+        if problem is not None:
+            # the option names as the table's keys: "--episode-steps" -> "episode_steps"
+            keys = re.sub(r"--([a-z][a-z.-]*)", lambda m: m[1].replace("-", "_"), problem)
+            raise SpecError(f"[train] {keys}")
+        return args
 
     def search_config(self) -> SearchConfig:
         from rl.search import SearchConfig
@@ -451,9 +464,13 @@ def load_spec(path: str | Path) -> ExperimentSpec:
     """Read and validate a TOML spec file."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise SpecError(f"cannot read spec {path}: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SpecError(
+            f"{path} is not a TOML text file (not UTF-8: {exc.reason} at byte {exc.start})"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

@@ -27,12 +27,19 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from rl.env import StewartPIDEnv
 from rl.rollout import fixed_gains_rollout
+from stewart_pin.validation import Range, require, validate
+
+MAX_SEARCH_RUNS = 5000
+"""Most rollouts of one search (per env): each is a whole deterministic run of the
+trajectory, about a second on one core, so 5000 are already more than an hour
+(the default search is 7 + 2 + 9 + 1 + 24 = 43). Refused before the first run."""
 
 
 @dataclass(frozen=True)
@@ -49,6 +56,33 @@ class SearchConfig:
     """Stage 3: budget of per-cylinder coordinate-descent runs (0: skip)."""
     initial_steps: tuple[float, float, float] = (500.0, 200.0, 25.0)
     """Stage 3: first steps of kp, ki, kd."""
+
+    RANGES: ClassVar[dict[str, Range]] = {
+        "kp_points": Range(ge=1, le=MAX_SEARCH_RUNS),
+        "ki_grid": Range(ge=0),
+        "kd_grid": Range(ge=0),
+        "refine_evaluations": Range(ge=0, le=MAX_SEARCH_RUNS),
+        "initial_steps": Range(gt=0),
+    }
+
+    def __post_init__(self) -> None:
+        validate(self, self.RANGES)
+        runs = self.runs
+        require(
+            self,
+            "kp_points",
+            runs <= MAX_SEARCH_RUNS,
+            f"such that the search's {runs} runs (kp_points + 2 + len(ki_grid) * len(kd_grid) "
+            f"+ 1 + refine_evaluations) are at most {MAX_SEARCH_RUNS}",
+        )
+
+    @property
+    def runs(self) -> int:
+        """Most rollouts of the search per env (the grids, the paper's PID, the two
+        separable picks and the refinement), known before the first is run."""
+        return (
+            self.kp_points + 2 + len(self.ki_grid) * len(self.kd_grid) + 1 + self.refine_evaluations
+        )
 
 
 @dataclass

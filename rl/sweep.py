@@ -580,7 +580,11 @@ class _RayPool:
             # a cluster on this machine's loopback is joined on the loopback (else Ray
             # would look for it at the machine's network address)
             join = ray_on_loopback() if is_loopback_address(address) else contextlib.nullcontext()
-            with join:
+            late = (
+                f"--address {address}: the cluster did not accept this driver within "
+                f"{RAY_INIT_TIMEOUT_S:g} s (is it a Ray GCS port?)"
+            )
+            with join, _deadline(RAY_INIT_TIMEOUT_S, late):
                 ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR)
         self.address = ray.get_runtime_context().gcs_address
         self.slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -890,14 +894,96 @@ def _stop_on_signals() -> dict[int, Any]:
     }
 
 
+MAX_NUM_CPUS = 1024
+"""Most CPUs of the local Ray (``--num-cpus``): one worker process, with its own copy of
+the plant and learner, per CPU; a bound against a typo, not a machine's size."""
+RAY_CONNECT_TIMEOUT_S = 10.0
+"""How long ``--address host:port`` may take to accept a TCP connection."""
+RAY_INIT_TIMEOUT_S = 60.0
+"""How long joining a reachable cluster (``ray.init``) may take before the sweep gives up
+(Ray itself retries an unanswering GCS without end)."""
+
+
+class RayConnectError(RuntimeError):
+    """The cluster of ``--address`` cannot be reached or joined in time (one line)."""
+
+
+def check_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """RayConnectError unless a TCP connection to ``host:port`` opens within ``timeout_s``
+    ('auto' and ``ray://`` addresses are Ray's to find)."""
+    import socket
+
+    if address == "auto" or "://" in address:
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        raise RayConnectError(f"--address {address!r} must be 'auto' or host:port (port 1-65535)")
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise RayConnectError(
+            f"--address {address}: no Ray cluster answers there within {timeout_s:g} s "
+            f"({exc.strerror or exc}); start one (ray start --head) or leave out --address"
+        ) from None
+
+
+@contextlib.contextmanager
+def _deadline(seconds: float, message: str) -> Any:
+    """RayConnectError(message) if the block takes longer than ``seconds`` (main thread)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expire(signum: int, frame: object) -> None:
+        raise RayConnectError(message)
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def check_options(args: Args) -> str | None:
+    """What is wrong with the options (one line naming the value and its limit), or None."""
+    from stewart_pin.outputs import OutputError, check_output_path
+
+    if args.num_cpus is not None and not 1 <= args.num_cpus <= MAX_NUM_CPUS:
+        return (
+            f"--num-cpus must lie in [1, {MAX_NUM_CPUS}] (default: all cores), got {args.num_cpus}"
+        )
+    if args.num_cpus is not None and args.address is not None:
+        return "--num-cpus is for the local Ray; a cluster joined by --address has its own CPUs"
+    try:
+        check_output_path(args.out, "--out")
+    except OutputError as exc:
+        return str(exc)
+    return None
+
+
 def main(argv: list[str]) -> int:
     args = tyro.cli(Args, args=argv)
+    problem = check_options(args)
     try:
+        if problem is not None:
+            raise SpecError(problem)
         spec = load_spec(args.spec)
-    except SpecError as exc:
+        if args.address is not None and not args.sequential:
+            check_address(args.address)
+    except (SpecError, RayConnectError) as exc:
         print(f"stewart-pin sweep: {exc}", file=sys.stderr)
         return 2
-    return run_sweep(spec, args.out, args.address, args.num_cpus, args.sequential, args.quiet)
+    try:
+        return run_sweep(spec, args.out, args.address, args.num_cpus, args.sequential, args.quiet)
+    except (RayConnectError, ConnectionError) as exc:
+        print(f"stewart-pin sweep: cannot join the Ray cluster: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

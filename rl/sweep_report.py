@@ -51,7 +51,7 @@ class Args:
     out: Path | None = None
     """Where report.md, summary.json and the figures go (default: the sweep directory)."""
     reps: int = 5000
-    """Bootstrap resamples of the confidence intervals."""
+    """Bootstrap resamples of the confidence intervals (1 to MAX_REPS)."""
     seed: int = 0
     """Seeds the bootstrap."""
 
@@ -524,8 +524,21 @@ def report_markdown(
     return "\n".join(lines) + "\n"
 
 
+MAX_REPS = 200_000
+"""Most bootstrap resamples: rliable keeps every resample's statistic (about 48 bytes a
+resample for a table of this project's size, so 1e9 would ask for 45 GiB); the Monte-Carlo
+error of a 95 % interval's end falls as 1/sqrt(reps), and is far below the seed-to-seed
+spread well before rliable's own default of 50 000."""
+
+
 def main(argv: list[str]) -> int:
     args = tyro.cli(Args, args=argv)
+    if not 1 <= args.reps <= MAX_REPS:
+        print(
+            f"stewart-pin sweep-report: --reps must lie in [1, {MAX_REPS}], got {args.reps}",
+            file=sys.stderr,
+        )
+        return 2
     from rl.experiment import SpecError, load_spec
     from stewart_pin.outputs import OutputError, claim_run_dir, dir_lock, fail
 

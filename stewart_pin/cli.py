@@ -58,9 +58,13 @@ def main(argv: list[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"stewart-pin: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    module = importlib.import_module(COMMANDS[name][0])
     sys.argv[0] = f"stewart-pin {name}"  # so usage and error lines name the sub-command
-    return int(module.main(rest) or 0)
+    try:
+        module = importlib.import_module(COMMANDS[name][0])
+        return int(module.main(rest) or 0)
+    except KeyboardInterrupt:  # Ctrl-C in a phase the command does not handle (imports, set-up)
+        print(f"stewart-pin {name}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":
