@@ -23,6 +23,7 @@ Every public function validates its input: wrong shapes, NaN or infinite values 
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
@@ -70,7 +71,13 @@ class UnreachableError(KinematicsError):
 
 
 def _geometry(geometry: Geometry | None) -> Geometry:
-    return _DEFAULT_GEOMETRY if geometry is None else geometry
+    if geometry is None:
+        return _DEFAULT_GEOMETRY
+    if not isinstance(geometry, Geometry):
+        raise KinematicsError(
+            f"geometry = {geometry!r} must be a stewart_pin.params.Geometry or None (Table 1)"
+        )
+    return geometry
 
 
 MAX_ABS_INPUT = 1e6
@@ -83,8 +90,13 @@ def _as_array(
 ) -> np.ndarray:
     """``value`` as a float array of shape (last_dim,) or (N, last_dim), all finite."""
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
+        raw = np.asarray(value)
+        if raw.dtype.kind == "c":  # NumPy would drop the imaginary parts with only a warning
+            raise KinematicsError(f"{name} must be real numbers; got complex values {value!r}")
+        arr = raw.astype(float)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, KinematicsError):
+            raise
         raise KinematicsError(f"{name} must be numbers; got {value!r}") from None
     if arr.ndim not in (1, 2) or arr.shape[-1] != last_dim:
         raise KinematicsError(
@@ -298,6 +310,15 @@ def mid_stroke_pose(geometry: Geometry | None = None) -> np.ndarray:
     return np.array([0.0, 0.0, float(np.mean(z)), 0.0, 0.0, 0.0])
 
 
+MAX_FK_ITERATIONS = 10_000
+"""Most Newton iterations of :func:`forward_kinematics`: it converges quadratically, in
+a handful from mid stroke (3 for a zero ΔL), so more only delay the UnreachableError of a target no pose has."""
+
+
+def _is_real(x: object) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
 def forward_kinematics(
     delta_l_m: ArrayLike,
     geometry: Geometry | None = None,
@@ -315,10 +336,16 @@ def forward_kinematics(
     target = _as_array(delta_l_m, "delta_l_m", 6)
     if target.ndim != 1:
         raise KinematicsError(f"delta_l_m must have shape (6,); got {target.shape}")
-    if not (np.isfinite(tol_m) and tol_m > 0):
-        raise KinematicsError(f"tol_m = {tol_m!r} must be finite and > 0")
-    if not max_iterations >= 1:
-        raise KinematicsError(f"max_iterations = {max_iterations!r} must be >= 1")
+    if not (_is_real(tol_m) and np.isfinite(tol_m) and tol_m > 0):
+        raise KinematicsError(f"tol_m = {tol_m!r} must be a finite number > 0 (m)")
+    if (
+        isinstance(max_iterations, bool)
+        or not isinstance(max_iterations, numbers.Integral)
+        or not 1 <= max_iterations <= MAX_FK_ITERATIONS
+    ):
+        raise KinematicsError(
+            f"max_iterations = {max_iterations!r} must be an integer in [1, {MAX_FK_ITERATIONS}]"
+        )
     lengths = target + g.initial_leg_lengths_m
     if np.any(lengths <= 0):
         i = int(np.argmin(lengths))

@@ -31,6 +31,15 @@ __all__ = ["Geometry", "Inertia", "ParameterError", "to_dict", "from_dict"]
 
 _POSITIVE, _NONNEGATIVE = Range(gt=0), Range(ge=0)
 
+MAX_LENGTH_M = 100.0
+"""Largest length of any geometry or inertia field (radius, height, stroke, centre of
+mass), m: ten times the largest hexapods built (flight-simulator motion bases and
+telescope secondary-mirror hexapods have legs of a few metres). Past it a value is a
+typo or a unit slip (mm given as m), not a platform; a stroke of 1e6 m or a centre of mass
+at 1e9 m ran without a word."""
+_LENGTH = Range(gt=0, le=MAX_LENGTH_M)
+_OFFSET = Range(ge=-MAX_LENGTH_M, le=MAX_LENGTH_M)
+
 
 @dataclass(frozen=True)
 class Geometry:
@@ -59,10 +68,10 @@ class Geometry:
     reading documented in REFERENCE.md)."""
 
     RANGES = {
-        "platform_radius_m": _POSITIVE,
-        "base_radius_m": _POSITIVE,
-        "stroke_m": _POSITIVE,
-        "initial_height_m": _POSITIVE,
+        "platform_radius_m": _LENGTH,
+        "base_radius_m": _LENGTH,
+        "stroke_m": _LENGTH,
+        "initial_height_m": _LENGTH,
         "base_hinge_spacing_deg": _POSITIVE,
         "platform_hinge_spacing_deg": _POSITIVE,
         "hooke_viscous_friction": _NONNEGATIVE,
@@ -74,6 +83,16 @@ class Geometry:
         # α reaches 120° (and likewise β, whose pairs are centred on 30°, 150°, 270°).
         for name in ("base_hinge_spacing_deg", "platform_hinge_spacing_deg"):
             require(self, name, getattr(self, name) < 120.0, "< 120 (hinges overlap)")
+        # a cylinder's retracted pin-to-pin length is its stroke plus the barrel's fixed
+        # length (ISO 6020/6022 mounting dimensions), so a stroke as long as the retracted
+        # leg has no barrel to slide in
+        shortest = float(np.min(self.initial_leg_lengths_m))
+        require(
+            self,
+            "stroke_m",
+            self.stroke_m < shortest,
+            f"< the shortest retracted leg length {shortest:.4g} m (the barrel holds the stroke)",
+        )
 
     @property
     def base_hinge_angles_rad(self) -> np.ndarray:
@@ -158,10 +177,11 @@ class Inertia:
         "platform_mass_kg": _POSITIVE,
         "platform_inertia_kgm2": _NONNEGATIVE,
         "barrel_mass_kg": _NONNEGATIVE,
-        "barrel_com_m": _NONNEGATIVE,
+        "platform_com_m": _OFFSET,
+        "barrel_com_m": Range(ge=0, le=MAX_LENGTH_M),
         "barrel_inertia_kgm2": _NONNEGATIVE,
         "rod_mass_kg": _NONNEGATIVE,
-        "rod_com_m": _NONNEGATIVE,
+        "rod_com_m": Range(ge=0, le=MAX_LENGTH_M),
         "rod_inertia_kgm2": _NONNEGATIVE,
     }
 

@@ -279,7 +279,13 @@ class Recording:
         time does not increase.
         """
         try:
-            with np.load(Path(path), allow_pickle=False) as data:
+            loaded = np.load(Path(path), allow_pickle=False)
+            if not isinstance(loaded, np.lib.npyio.NpzFile):  # a .npy: one bare array
+                raise RecordingError(
+                    f"{path} is not a stewart-pin recording: a single {loaded.dtype} array of "
+                    f"shape {loaded.shape} (.npy), not the .npz archive Recording.save writes"
+                )
+            with loaded as data:
                 missing = [n for n in SIGNALS + ("config_json",) if n not in data.files]
                 if missing:
                     raise RecordingError(

@@ -53,6 +53,7 @@ and cause; the simulator never returns NaN.  Contact with an end stop is reporte
 from __future__ import annotations
 
 import dataclasses
+import math
 import time as _time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -211,6 +212,27 @@ class _Buffers:
     current: list = field(default_factory=list)
 
 
+RK4_STABLE_OMEGA_DT = 2.5
+"""Largest |λ|·dt of the spool's mode that RK4 integrates stably: its stability region
+reaches 2.79 on the negative real axis and 2.83 on the imaginary axis (Hairer & Wanner,
+Solving ODEs II, §IV.2), with a margin for the valve's damping between the two."""
+
+
+def _check_valve_step(actuator: ActuatorParams, config: SimulatorConfig) -> None:
+    """ParameterError if the RK4 step cannot follow the spool (its mode |λ| = 2π f_v)."""
+    if config.integrator != "rk4":
+        return
+    omega_dt = 2 * math.pi * actuator.valve_frequency_hz * config.substep_s
+    if omega_dt > RK4_STABLE_OMEGA_DT:
+        limit_hz = RK4_STABLE_OMEGA_DT / (2 * math.pi * config.substep_s)
+        raise ParameterError(
+            f"ActuatorParams.valve_frequency_hz = {actuator.valve_frequency_hz!r} is invalid: "
+            f"it must be <= {limit_hz:.4g} Hz for SimulatorConfig.substep_s = "
+            f"{config.substep_s:g} s (RK4 is stable for 2π f_v · substep_s <= "
+            f"{RK4_STABLE_OMEGA_DT}); lower it or the substep"
+        )
+
+
 class Simulator:
     """Electro-hydraulic Stewart platform under six PID controllers.
 
@@ -272,6 +294,7 @@ class Simulator:
         self.inertia = inertia or Inertia()
         self.actuator = actuator or ActuatorParams()
         self.config = config or SimulatorConfig()
+        _check_valve_step(self.actuator, self.config)
         self.record = record
         self.track_step_peak = False
         """If True, every :meth:`step` sets ``step_peak_abs_error_m``: each leg's largest |e|
