@@ -19,6 +19,7 @@ on stderr and exit status 2, no traceback.
 from __future__ import annotations
 
 import json
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -72,7 +73,11 @@ class Args:
     port: int | None = None
     """Web port of the viewer (default: first free port from 7000)."""
     host: str = "127.0.0.1"
-    """Interface to serve on (loopback by default)."""
+    """Interface of the viewer's web page (loopback by default; another one is warned
+    about, and exposes the page only: the ZMQ command port stays on --zmq-host)."""
+    zmq_host: str = "127.0.0.1"
+    """Interface of meshcat's ZMQ port, which takes scene commands from whoever reaches
+    it (loopback by default; give another only on a network you trust)."""
     open_browser: bool = False
     """Open the viewer's URL in the default web browser."""
     serve_s: float | None = None
@@ -97,6 +102,23 @@ def _load_geometry(path: Path) -> Geometry:
         return from_dict(Geometry, data)
     except (ParameterError, TypeError, ValueError) as exc:
         raise ViewerError(f"geometry file {path}: {exc}") from None
+
+
+def _exposure_warning(host: str, zmq_host: str) -> str | None:
+    """The one-line warning for a viewer reachable beyond this machine, or None."""
+    from viz.server import is_loopback
+
+    if not is_loopback(zmq_host):
+        return (
+            f"warning: --zmq-host {zmq_host} is not loopback: anyone who reaches it can send "
+            "scene commands to the viewer"
+        )
+    if not is_loopback(host):
+        return (
+            f"warning: --host {host} is not loopback: other machines can open the viewer page "
+            "(the ZMQ command port stays on 127.0.0.1)"
+        )
+    return None
 
 
 def _check_options(args: Args) -> None:
@@ -265,7 +287,10 @@ def run_view(args: Args) -> int:
 
     from viz.server import MeshcatServer
 
-    with MeshcatServer(port=args.port, host=args.host) as server:
+    warning = _exposure_warning(args.host, args.zmq_host)
+    if warning is not None:
+        print(warning, file=sys.stderr, flush=True)
+    with MeshcatServer(port=args.port, host=args.host, zmq_host=args.zmq_host) as server:
         assert server.web_url is not None  # set by start()
         print(f"meshcat viewer: {server.web_url}", flush=True)
         visualizer = server.visualizer()
@@ -306,6 +331,7 @@ def main(argv: list[str]) -> int:
     from viz.server import ViewerError
 
     args = tyro.cli(Args, args=argv, prog="stewart-pin view")
+    previous = _stop_on_sigterm()
     try:
         return run_view(args)
     except (ViewerError, ValueError) as exc:  # the project's errors are ValueErrors
@@ -314,6 +340,23 @@ def main(argv: list[str]) -> int:
     except KeyboardInterrupt:
         print("stewart-pin view: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _stop_on_sigterm() -> Any:
+    """A plain ``kill`` (SIGTERM) stops the viewer as Ctrl-C does, so the server is closed
+    in order; the replaced handler (None off the main thread)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    return signal.signal(signal.SIGTERM, stop)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ Run as ``python -m viz.server --host 127.0.0.1 --port 0``: prints ``zmq_url=...`
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import functools
 import os
@@ -23,7 +24,14 @@ import threading
 import time
 from typing import IO, Any
 
-__all__ = ["ViewerError", "PortInUseError", "MeshcatServer", "port_is_free", "DEFAULT_PORT"]
+__all__ = [
+    "ViewerError",
+    "PortInUseError",
+    "MeshcatServer",
+    "port_is_free",
+    "is_loopback",
+    "DEFAULT_PORT",
+]
 
 DEFAULT_PORT = 7000  # meshcat's default web port
 _PORT_IN_USE_EXIT = 3
@@ -62,16 +70,30 @@ class MeshcatServer:
         Web port; ``None`` takes the first free port from :data:`DEFAULT_PORT` upwards,
         ``0`` any free port.  A port that is taken raises :class:`PortInUseError`.
     host
-        Interface to bind, for the web/websocket port and the ZMQ port alike (loopback by
-        default: the viewer is not meant to be public).
+        Interface of the web/websocket port (loopback by default: the viewer is not meant
+        to be public).
     timeout_s
         Limit for the server to come up (s).
+    zmq_host
+        Interface of meshcat's ZMQ port, which takes scene commands from anyone who can
+        reach it: loopback whatever ``host`` is, unless given.
+
+    The server process dies with this one: it is started in its own session (a Ctrl-C in
+    the terminal reaches this process, which closes the server in order), asks the kernel
+    for SIGTERM when its parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``), and on every
+    platform also watches its parent's pid and exits within a second of its end.
     """
 
-    def __init__(self, port: int | None = None, host: str = "127.0.0.1", timeout_s: float = 30.0):
+    def __init__(
+        self,
+        port: int | None = None,
+        host: str = "127.0.0.1",
+        timeout_s: float = 30.0,
+        zmq_host: str = "127.0.0.1",
+    ):
         if port is not None and not 0 <= int(port) <= 65535:
             raise ViewerError(f"port must be in [0, 65535]; got {port}")
-        self.host, self.timeout_s = host, timeout_s
+        self.host, self.timeout_s, self.zmq_host = host, timeout_s, zmq_host
         self.requested_port = port
         self.zmq_url: str | None = None
         self.web_url: str | None = None
@@ -116,7 +138,11 @@ class MeshcatServer:
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         try:
             self._proc = subprocess.Popen(
-                [sys.executable, "-m", "viz.server", "--host", self.host, "--port", str(port)],
+                [
+                    *(sys.executable, "-m", "viz.server", "--host", self.host),
+                    *("--port", str(port), "--zmq-host", self.zmq_host),
+                    *("--parent-pid", str(os.getpid())),
+                ],
                 stdout=subprocess.PIPE,
                 stderr=self._stderr,
                 stdin=subprocess.DEVNULL,
@@ -224,7 +250,48 @@ def _closing_window_class() -> type:
     return ClosingWindow
 
 
-def _serve(host: str, port: int) -> int:
+PARENT_POLL_S = 0.5
+"""How often the server checks that its parent is still alive (s)."""
+
+
+def is_loopback(host: str) -> bool:
+    """Whether ``host`` (a name or an address) is this machine's loopback interface."""
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """End this process (SIGTERM) when ``parent_pid`` ends, however it ends (SIGKILL too).
+
+    Linux: the kernel sends SIGTERM at the parent's death (``PR_SET_PDEATHSIG``; the
+    parent may have died before it was set, hence the pid check after it). Everywhere: a
+    daemon thread polls the parent pid every :data:`PARENT_POLL_S`."""
+    import signal
+
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1: PR_SET_PDEATHSIG
+    if os.getppid() != parent_pid:
+        os._exit(0)
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(PARENT_POLL_S)
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    threading.Thread(target=watch, daemon=True, name="parent-watch").start()
+
+
+def _serve(host: str, port: int, zmq_host: str = "127.0.0.1") -> int:
     import zmq
     from meshcat.servers.tree import walk
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
@@ -257,7 +324,7 @@ def _serve(host: str, port: int) -> int:
         if port == 0:
             chosen = _free_port(host)
         try:
-            bridge = OrderedBridge(zmq_url=f"tcp://{host}:*", host=host, port=chosen)
+            bridge = OrderedBridge(zmq_url=f"tcp://{zmq_host}:*", host=host, port=chosen)
             break
         except OSError as exc:
             if exc.errno != errno.EADDRINUSE:
@@ -286,8 +353,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="meshcat server bound to one port")
     parser.add_argument("--host", default="127.0.0.1")
     parser.add_argument("--port", type=int, default=0)
+    parser.add_argument("--zmq-host", default="127.0.0.1", help="interface of the ZMQ port")
+    parser.add_argument("--parent-pid", type=int, default=None, help="exit when it ends")
     args = parser.parse_args(argv)
-    return _serve(args.host, args.port)
+    if args.parent_pid is not None:
+        _die_with_parent(args.parent_pid)
+    return _serve(args.host, args.port, args.zmq_host)
 
 
 if __name__ == "__main__":
