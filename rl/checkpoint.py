@@ -198,8 +198,9 @@ def agent_from_payload(
             config = DDPGConfig.from_dict({**config.to_dict(), "device": device})
     except ValueError as exc:
         raise CheckpointError(f"checkpoint {path} has an invalid DDPG config: {exc}") from None
-    agent = DDPG(observation_space, action_space, config)
     state = payload["agent"]
+    check_finite_weights(state, path)
+    agent = DDPG(observation_space, action_space, config)
     try:
         if payload["kind"] == "policy":
             agent.actor.load_state_dict(state["actor"])
@@ -226,6 +227,36 @@ _REQUIRED = {
     "agent": dict,
 }
 _COUNTERS = ("global_step", "updates", "episodes")
+_AGENT_STATE = {
+    "policy": ("actor",),
+    "agent": (
+        "actor",
+        "critic",
+        "actor_target",
+        "critic_target",
+        "actor_optimizer",
+        "critic_optimizer",
+        "noise",
+        "sample_rng",
+    ),
+}
+"""The learner state each kind of file must hold (``DDPG.state_dict``'s keys it reads)."""
+
+
+def check_finite_weights(state: dict[str, Any], path: str | Path) -> None:
+    """CheckpointError naming the first network tensor of ``state`` that holds NaN or inf
+    (a diverged or damaged training: its actions would be NaN)."""
+    import torch
+
+    for net in ("actor", "critic", "actor_target", "critic_target"):
+        for name, tensor in (state.get(net) or {}).items():
+            if torch.is_tensor(tensor) and tensor.is_floating_point():
+                bad = int((~torch.isfinite(tensor)).sum())
+                if bad:
+                    raise CheckpointError(
+                        f"checkpoint {path}: {net} weight {name!r} holds {bad} NaN/inf "
+                        f"value(s) of {tensor.numel()}: the network must be finite"
+                    )
 
 
 def check_payload(payload: Any, path: str | Path = "<checkpoint>") -> None:
@@ -248,6 +279,16 @@ def check_payload(payload: Any, path: str | Path = "<checkpoint>") -> None:
         )
     if not isinstance(payload.get("extra", {}), dict):
         raise CheckpointError(f"checkpoint {path}: 'extra' is not a dict")
+    missing = [k for k in _AGENT_STATE[payload["kind"]] if k not in payload["agent"]]
+    if missing:
+        raise CheckpointError(
+            f"checkpoint {path} (kind {payload['kind']!r}) lacks the learner state {missing}: "
+            + (
+                "not a whole learner (resume needs actor, critic, targets, optimisers, noise)"
+                if payload["kind"] == "agent"
+                else "no actor to act with"
+            )
+        )
     counters = payload["agent"].get("counters")
     if not isinstance(counters, dict) or not all(
         isinstance(counters.get(k), int)

@@ -874,14 +874,22 @@ def controller_from_dict(
     from stewart_pin.simulator import SimulatorConfig
 
     controller = Controller(name)
+    if data is None:
+        return controller
+    if not isinstance(data, dict):  # [] or false would otherwise pass as "no params"
+        raise ControllerError(f"{source}: must hold an object of sections, got {data!r}")
     if not data:
         return controller
+    if controller.name == "pid":
+        raise ControllerError(
+            f"{source}: controller 'pid' has no model for it to set (sections {sorted(data)}); "
+            "give it to a feedforward controller (--controller pid+ff, pid+ff+load, ...) or "
+            "leave it out"
+        )
     actuator = actuator or ActuatorParams()
     inertia = inertia or Inertia()
     geometry = geometry or Geometry()
     simulator = simulator or SimulatorConfig()
-    if not isinstance(data, dict):
-        raise ControllerError(f"{source}: must hold an object of sections, got {data!r}")
     known = ("actuator", "inertia", "geometry", "simulator", "controller")
     unknown = set(data) - set(known)
     if unknown:
