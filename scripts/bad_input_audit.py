@@ -102,6 +102,10 @@ def _project_errors():
         from viz.server import ViewerError
 
         errors.append(ViewerError)
+    with contextlib.suppress(ImportError):
+        from rl.experiment import SpecError
+
+        errors.append(SpecError)
     return tuple(errors)
 
 
@@ -843,6 +847,272 @@ def cli_cases(audit: Audit) -> None:
         audit.add("view", label, ["view", *extra], *key)
 
 
+# ------------------------------------------------------------------ budgets and checks
+def bounds_cases(audit: Audit) -> None:
+    """Budgets bounded before work starts and the validation of the remaining fields and
+    APIs: sweeps, searches, bootstrap reps, vector env sizes, Ray addresses, Gymnasium
+    kwargs, kinematics arguments, recordings, physical plausibility, controller params,
+    checkpoints."""
+    import copy
+
+    import gymnasium as gym
+
+    import rl  # noqa: F401  (registers the env)
+    from rl.checkpoint import load, save
+    from rl.compare import load_policy_env
+    from rl.experiment import spec_from_dict
+    from rl.search import SearchConfig
+    from stewart_pin import kinematics as kin
+    from stewart_pin.controllers import controller_from_dict
+    from stewart_pin.hydraulics import ActuatorParams
+    from stewart_pin.params import Geometry, Inertia
+    from stewart_pin.recording import Recording
+    from stewart_pin.simulator import Simulator
+    from stewart_pin.trajectories import paper_case
+
+    w = audit.work / "bounds"
+    w.mkdir(parents=True, exist_ok=True)
+    # ---- Gymnasium
+    for label, n in {"10**7": 10**7, "None": None, "1.5": 1.5, "'2'": "2"}.items():
+        audit.add(
+            "budgets",
+            f"make_vec(num_envs={label})",
+            lambda n=n: gym.make_vec("StewartPID-v0", num_envs=n, vectorization_mode="vector_entry_point"),
+            "num_envs",
+        )  # fmt: skip
+    for mode in (5, "ansi"):
+        audit.add("checks", f"gym.make(render_mode={mode!r})",
+                  lambda m=mode: gym.make("StewartPID-v0", render_mode=m), "render_mode")  # fmt: skip
+    env = gym.make("StewartPID-v0", case=2, duration_s=6.0).unwrapped
+    env.reset(seed=0)
+    audit.add("checks", "env.step(complex action)",
+              lambda: env.step(np.zeros(18) + 0.1j), "complex", "real")  # fmt: skip
+    # ---- kinematics
+    audit.add("checks", "inverse_kinematics(geometry='table1')",
+              lambda: kin.inverse_kinematics(np.zeros(6), geometry="table1"), "geometry")  # fmt: skip
+    for label, it in {"'x'": "x", "2.5": 2.5, "1e9": 10**9}.items():
+        audit.add("checks", f"forward_kinematics(max_iterations={label})",
+                  lambda it=it: kin.forward_kinematics(np.zeros(6), max_iterations=it),
+                  "max_iterations")  # fmt: skip
+    audit.add("checks", "inverse_kinematics(complex pose)",
+              lambda: kin.inverse_kinematics(np.array([0, 0, 1.0, 0, 0, 0]) + 1e-3j), "real")  # fmt: skip
+    # ---- recordings
+    npy = w / "run.npy"
+    np.save(npy, np.zeros(3))
+    audit.add("checks", "Recording.load(a .npy)", lambda: Recording.load(npy), "run.npy")
+    # ---- physical plausibility
+    plaus = {
+        "Geometry(stroke_m=1e6)": (lambda: Geometry(stroke_m=1e6), "stroke_m"),
+        "Geometry(stroke_m=1.5) longer than the leg": (lambda: Geometry(stroke_m=1.5), "stroke_m"),
+        "Inertia(platform_com_m=(0, 0, 1e9))": (
+            lambda: Inertia(platform_com_m=(0.0, 0.0, 1e9)), "platform_com_m"),
+        "ActuatorParams(valve_frequency_hz=1e9)": (
+            lambda: ActuatorParams(valve_frequency_hz=1e9), "valve_frequency_hz"),
+        "Simulator(valve 900 Hz, 1 ms RK4 step)": (
+            lambda: Simulator(paper_case(1), actuator=ActuatorParams(valve_frequency_hz=900.0)),
+            "valve_frequency_hz"),
+        "SearchConfig(kp_points=1e9)": (lambda: SearchConfig(kp_points=10**9), "kp_points"),
+        "SearchConfig(kp_points=2.5)": (lambda: SearchConfig(kp_points=2.5), "kp_points"),
+    }  # fmt: skip
+    for label, (build, key) in plaus.items():
+        audit.add("checks", label, build, key)
+    # ---- controller params
+    for label, data in {"[]": [], "false": False}.items():
+        audit.add("checks", f"controller_from_dict('pid+ff', {label})",
+                  lambda d=data: controller_from_dict("pid+ff", d), "object")  # fmt: skip
+    audit.add("checks", "controller_from_dict('pid', a model)",
+              lambda: controller_from_dict("pid", {"actuator": {"bulk_modulus_pa": 1.2e9}}),
+              "pid")  # fmt: skip
+    # ---- checkpoints
+    shipped = Path(__file__).resolve().parents[1] / "rl" / "policies" / "case2" / "policy.pt"
+    good = load(shipped)
+    nan = copy.deepcopy(good)
+    first = next(iter(nan["agent"]["actor"]))
+    nan["agent"]["actor"][first] = nan["agent"]["actor"][first] * float("nan")
+    save(w / "nan.pt", nan)
+    save(w / "nocritic.pt", {**copy.deepcopy(good), "kind": "agent"})
+    audit.add(
+        "checks", "load_policy_env(NaN weights)", lambda: load_policy_env(w / "nan.pt"), "nan"
+    )
+    audit.add("checks", "load_policy_env(an 'agent' without a critic)",
+              lambda: load_policy_env(w / "nocritic.pt"), "critic")  # fmt: skip
+    # ---- sweep specs (checked when loaded, before any run)
+    import tomllib
+
+    example = Path(__file__).resolve().parents[1] / "rl" / "experiments" / "example.toml"
+    base = tomllib.loads(example.read_text())
+    for label, (table, key, value) in {
+        "episodes = 'six'": ("train", "episodes", "six"),
+        "episodes = 1.5": ("train", "episodes", 1.5),
+        "episodes = -5": ("train", "episodes", -5),
+        "episodes = 1e9": ("train", "episodes", 10**9),
+        "kp_points = 1e9": ("search", "kp_points", 10**9),
+    }.items():
+        data = copy.deepcopy(base)
+        data[table][key] = value
+        audit.add("budgets", f"spec [{table}] {label}", lambda d=data: spec_from_dict(d), key)
+    # ---- the command line
+    spec = w / "spec.toml"
+    spec.write_text(example.read_text())
+    binary = w / "binary.toml"
+    binary.write_bytes(bytes(range(256)))
+    blocker = w / "a_file"
+    blocker.write_text("x")
+    tiny = ["--case", "2", "--episode-steps", "10", "--episodes", "1", "--quiet"]
+    run = ["--run-dir", str(w / "run")]
+    cli = {
+        "train --duration-s 4.5": (["train", *tiny, *run, "--duration-s", "4.5"], "duration"),
+        "train --seed -5": (["train", *tiny, *run, "--seed", "-5"], "seed"),
+        "train --seed 1e20": (["train", *tiny, *run, "--seed", "1e20"], "seed"),
+        "train --seed 10**20": (["train", *tiny, *run, "--seed", str(10**20)], "seed"),
+        "train --initial-gains 1e6 0 0": (
+            ["train", *tiny, *run, "--initial-gains", "1e6", "0", "0"], "initial-gains"),
+        "train --episodes 1e9": (["train", *tiny[:-3], "--episodes", "1000000000", *run], "episodes"),
+        "evaluate a NaN policy": (
+            ["evaluate", "--checkpoint", str(w / "nan.pt"), "--out", str(w / "e")], "nan"),
+        "sweep --num-cpus -1": (["sweep", str(spec), "--num-cpus", "-1", "--out", str(w / "s")],
+                                "num-cpus"),
+        "sweep --num-cpus 0": (["sweep", str(spec), "--num-cpus", "0", "--out", str(w / "s")],
+                               "num-cpus"),
+        "sweep --out a file": (["sweep", str(spec), "--out", str(blocker)], "a_file"),
+        "sweep a binary spec": (["sweep", str(binary), "--out", str(w / "s")], "binary.toml"),
+        "sweep --address 127.0.0.1:1": (
+            ["sweep", str(spec), "--address", "127.0.0.1:1", "--out", str(w / "s")], "address"),
+        "sweep-report --reps 0": (["sweep-report", str(w), "--reps", "0"], "reps"),
+        "sweep-report --reps 1e9": (["sweep-report", str(w), "--reps", "1000000000"], "reps"),
+    }  # fmt: skip
+    import torch
+
+    if not torch.cuda.is_available():
+        cli["train --ddpg.device cuda (no CUDA)"] = (
+            ["train", *tiny, *run, "--ddpg.device", "cuda"], "cuda")  # fmt: skip
+    for label, (content, key) in {
+        "[]": ("[]", "object"),
+        "false": ("false", "object"),
+        "a model for pid": ('{"actuator": {"bulk_modulus_pa": 1.2e9}}', "pid"),
+    }.items():
+        path = w / f"controller_{len(cli)}.json"
+        path.write_text(content)
+        cli[f"simulate --controller-params {label}"] = (
+            ["simulate", *SIM, "--controller-params", str(path), "--out", str(w / "o")], key)  # fmt: skip
+    for label, (argv, key) in cli.items():
+        audit.add("budgets" if "budget" in key else "checks", label, argv, key)
+
+
+def interruption_cases(audit: Audit) -> list[Case]:
+    """Ctrl-C in set-up, and the viewer's server: gone with its parent (SIGKILL, SIGTERM),
+    its command port on the loopback for a public --host. A server left running is
+    counted as a hang; an exposed command port as silent."""
+    results = []
+    env = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
+    # SIGINT one second in: inside the imports and set-up of train
+    run = audit.work / "interrupt_setup"
+    argv = [sys.executable, "-m", "stewart_pin", "train", *TINY, "--episodes", "1",
+            "--run-dir", str(run)]  # fmt: skip
+    proc = subprocess.Popen(
+        argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env
+    )
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    case = Case("interrupts", "train: SIGINT during set-up", argv)
+    try:
+        _, err = proc.communicate(timeout=60)
+        lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+        half = (
+            [p.name for p in run.rglob("*") if ".incomplete" in p.name or ".tmp" in p.name]
+            if run.exists()
+            else []
+        )
+        if "Traceback" in err:
+            case.outcome = "traceback"
+        elif proc.returncode == 130 and len(lines) == 1 and not half:
+            case.outcome = "clear"
+        else:
+            case.outcome = "misleading"
+        case.detail = f"exit {proc.returncode}; " + (lines[-1][:150] if lines else "")
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.communicate()
+        case.outcome = "hang"
+    results.append(case)
+
+    def gone(pid: int, within_s: float = 5.0) -> bool:
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < within_s:
+            try:
+                state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            except (FileNotFoundError, ProcessLookupError):
+                return True
+            if state in ("Z", "X"):
+                return True
+            time.sleep(0.05)
+        return False
+
+    if not Path("/proc").is_dir():
+        return results
+    # the server child after a SIGKILL of its parent
+    code = (
+        "from viz.server import MeshcatServer; import time; s = MeshcatServer(port=0); "
+        "s.start(); print(s._proc.pid, flush=True); time.sleep(120)"
+    )
+    parent = subprocess.Popen(
+        [sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, env=env
+    )
+    case = Case("interrupts", "view server: SIGKILL of its parent", ["python", "-c", code])
+    try:
+        assert parent.stdout is not None
+        server = int(parent.stdout.readline())
+        parent.kill()
+        parent.wait()
+        case.outcome = "clear" if gone(server) else "hang"
+        case.detail = f"server {server} " + ("gone" if case.outcome == "clear" else "still running")
+        if case.outcome == "hang":
+            os.kill(server, signal.SIGKILL)
+    except (ValueError, OSError) as exc:
+        case.outcome, case.detail = "traceback", str(exc)[:150]
+    results.append(case)
+    # SIGTERM of view --serve-s 120
+    argv = [sys.executable, "-m", "stewart_pin", "view", "--port", "0", "--serve-s", "120"]
+    view = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env
+    )
+    case = Case("interrupts", "view --serve-s 120: SIGTERM", argv)
+    assert view.stdout is not None
+    for line in view.stdout:
+        if line.startswith("meshcat viewer:"):
+            break
+    kids = [int(k) for t in Path(f"/proc/{view.pid}/task").iterdir()
+            for k in (t / "children").read_text().split()]  # fmt: skip
+    view.send_signal(signal.SIGTERM)
+    try:
+        view.wait(timeout=15)
+        left = [k for k in kids if not gone(k)]
+        case.outcome = "clear" if not left else "hang"
+        case.detail = f"exit {view.returncode}; servers left: {left}"
+    except subprocess.TimeoutExpired:
+        view.kill()
+        case.outcome = "hang"
+    view.communicate()
+    results.append(case)
+    # a public --host: the web port there, the ZMQ command port on the loopback, a warning
+    from viz.server import MeshcatServer
+
+    case = Case("exposure", "MeshcatServer(host='0.0.0.0'): the ZMQ port", ["MeshcatServer"])
+    with MeshcatServer(port=0, host="0.0.0.0") as srv:
+        assert srv.zmq_url is not None
+        case.outcome = "clear" if srv.zmq_url.startswith("tcp://127.0.0.1:") else "silent"
+        case.detail = f"web {srv.web_url}, zmq {srv.zmq_url}"
+    results.append(case)
+    from viz.cli import _exposure_warning
+
+    warning = _exposure_warning("0.0.0.0", "127.0.0.1")
+    case = Case("exposure", "view --host 0.0.0.0: a warning", ["view", "--host", "0.0.0.0"])
+    case.outcome = "clear" if warning and "\n" not in warning else "silent"
+    case.detail = warning or "no warning"
+    results.append(case)
+    return results
+
+
 # ------------------------------------------------------------------ faults
 _FAULT = textwrap.dedent(
     """
@@ -1342,7 +1612,14 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="regex of case names not to run (e.g. the huge allocations on an old version)",
     )
+    parser.add_argument(
+        "--only",
+        default=None,
+        help="run only these case groups, comma-separated: parameters, api, checkpoints, cli, "
+        "faults, ownership, bounds (budgets, checks, interruptions, exposure)",
+    )
     args = parser.parse_args(argv)
+    args.only = None if args.only is None else set(args.only.split(","))
     import torch
 
     torch.set_num_threads(1)
@@ -1369,10 +1646,19 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 == 0
             )
-        parameter_cases(audit)
-        api_cases(audit)
-        checkpoint_cases(audit)
-        cli_cases(audit)
+
+        def want(group: str) -> bool:
+            return args.only is None or group in args.only
+
+        for group, add in (
+            ("parameters", parameter_cases),
+            ("api", api_cases),
+            ("checkpoints", checkpoint_cases),
+            ("cli", cli_cases),
+            ("bounds", bounds_cases),
+        ):
+            if want(group):
+                add(audit)
         errors = _project_errors()
         if args.skip:
             skipped = [c.name for c in audit.cases if re.search(args.skip, c.name)]
@@ -1381,8 +1667,13 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         for case in audit.cases:
             judge(case, args.timeout_s, errors)
-        cases = audit.cases + ([] if args.no_faults else fault_cases(audit))
-        cases += ownership_cases(audit)
+        cases = list(audit.cases)
+        if not args.no_faults and want("faults"):
+            cases += fault_cases(audit)
+        if want("ownership"):
+            cases += ownership_cases(audit)
+        if not args.no_faults and want("bounds"):
+            cases += interruption_cases(audit)
         wall = time.perf_counter() - t0
     finally:
         os.chdir(cwd)
