@@ -996,7 +996,10 @@ def bounds_cases(audit: Audit) -> None:
         cli[f"simulate --controller-params {label}"] = (
             ["simulate", *SIM, "--controller-params", str(path), "--out", str(w / "o")], key)  # fmt: skip
     for label, (argv, key) in cli.items():
-        audit.add("budgets" if "budget" in key else "checks", label, argv, key)
+        budget = label.startswith(("sweep-report", "sweep --num-cpus", "sweep --address")) or (
+            "1e9" in label
+        )
+        audit.add("budgets" if budget else "checks", label, argv, key)
 
 
 def interruption_cases(audit: Audit) -> list[Case]:
