@@ -1008,14 +1008,17 @@ def interruption_cases(audit: Audit) -> list[Case]:
     counted as a hang; an exposed command port as silent."""
     results = []
     env = {**os.environ, "PYTHONPATH": os.environ.get("PYTHONPATH", "")}
-    # SIGINT one second in: inside the imports and set-up of train
+    # SIGINT inside the set-up of train (its imports, env and PID baseline, before episode 1)
     run = audit.work / "interrupt_setup"
     argv = [sys.executable, "-m", "stewart_pin", "train", *TINY, "--episodes", "1",
             "--run-dir", str(run)]  # fmt: skip
     proc = subprocess.Popen(
         argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env
     )
-    time.sleep(1.0)
+    t0 = time.monotonic()  # set-up begins once the run's lock is taken: imports, env, baseline
+    while not (run / ".lock").exists() and proc.poll() is None and time.monotonic() - t0 < 120:
+        time.sleep(0.02)
+    time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
     case = Case("interrupts", "train: SIGINT during set-up", argv)
     try:

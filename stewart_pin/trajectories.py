@@ -63,11 +63,11 @@ MAX_RATE = 1e4
 
 def _six(value: ArrayLike, name: str, limit: float = np.inf) -> tuple[float, ...]:
     try:
-        if isinstance(value, str | bytes) or np.asarray(value).dtype == bool:
-            raise TypeError
+        if isinstance(value, str | bytes) or np.asarray(value).dtype.kind in "bc":
+            raise TypeError  # booleans, and complex values NumPy would cast with a warning
         arr = np.broadcast_to(np.asarray(value, dtype=float), (6,))
     except (TypeError, ValueError):
-        raise TrajectoryError(f"{name} = {value!r} must be six numbers or one") from None
+        raise TrajectoryError(f"{name} = {value!r} must be six real numbers or one") from None
     if not np.all(np.isfinite(arr)):
         raise TrajectoryError(f"{name} = {value!r} must be finite")
     if np.any(np.abs(arr) > limit):

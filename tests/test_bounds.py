@@ -233,6 +233,13 @@ def test_kinematics_arguments_are_checked(call, message):
     assert message in str(info.value)
 
 
+def test_a_complex_trajectory_amplitude_is_an_error_not_a_warning():
+    from stewart_pin.trajectories import Sine, TrajectoryError
+
+    with pytest.raises(TrajectoryError, match="must be six real numbers or one"):
+        Sine(np.full(6, 0.01) + 1e-3j, [1.0] * 6)
+
+
 def test_recording_load_of_a_npy_is_a_clear_error(tmp_path):
     from stewart_pin.recording import Recording, RecordingError
 
