@@ -52,6 +52,7 @@ and cause; the simulator never returns NaN.  Contact with an end stop is reporte
 
 from __future__ import annotations
 
+import cmath
 import dataclasses
 import math
 import time as _time
@@ -212,25 +213,42 @@ class _Buffers:
     current: list = field(default_factory=list)
 
 
-RK4_STABLE_OMEGA_DT = 2.5
-"""Largest |λ|·dt of the spool's mode that RK4 integrates stably: its stability region
-reaches 2.79 on the negative real axis and 2.83 on the imaginary axis (Hairer & Wanner,
-Solving ODEs II, §IV.2), with a margin for the valve's damping between the two."""
+def _rk4_growth(z: complex) -> float:
+    """|R(z)| of classic RK4, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24: the factor by which one
+    step scales a linear mode with z = λ·dt (stable while <= 1; Hairer & Wanner, Solving
+    ODEs II, §IV.2)."""
+    return abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def _spool_stable(frequency_hz: float, damping: float, substep_s: float) -> bool:
+    """Whether RK4 with ``substep_s`` keeps the spool's two modes (second order, natural
+    frequency ``frequency_hz``, damping ratio ``damping``) from growing."""
+    omega = 2 * math.pi * frequency_hz
+    root = cmath.sqrt(damping**2 - 1)
+    return all(
+        _rk4_growth(omega * (-damping + sign * root) * substep_s) <= 1 + 1e-12
+        for sign in (1.0, -1.0)
+    )
 
 
 def _check_valve_step(actuator: ActuatorParams, config: SimulatorConfig) -> None:
-    """ParameterError if the RK4 step cannot follow the spool (its mode |λ| = 2π f_v)."""
+    """ParameterError if the RK4 step cannot follow the spool: its mode would grow each
+    step (a 1e9 Hz valve ran with the platform never rising). 429 Hz for the default
+    damping 0.7 at the 1 ms step; the paper's 80 Hz valve allows steps up to 5.4 ms."""
     if config.integrator != "rk4":
         return
-    omega_dt = 2 * math.pi * actuator.valve_frequency_hz * config.substep_s
-    if omega_dt > RK4_STABLE_OMEGA_DT:
-        limit_hz = RK4_STABLE_OMEGA_DT / (2 * math.pi * config.substep_s)
-        raise ParameterError(
-            f"ActuatorParams.valve_frequency_hz = {actuator.valve_frequency_hz!r} is invalid: "
-            f"it must be <= {limit_hz:.4g} Hz for SimulatorConfig.substep_s = "
-            f"{config.substep_s:g} s (RK4 is stable for 2π f_v · substep_s <= "
-            f"{RK4_STABLE_OMEGA_DT}); lower it or the substep"
-        )
+    f, zeta, dt = actuator.valve_frequency_hz, actuator.valve_damping, config.substep_s
+    if _spool_stable(f, zeta, dt):
+        return
+    low, high = 0.0, f  # the largest stable frequency, for the message
+    for _ in range(50):
+        mid = (low + high) / 2
+        low, high = (mid, high) if _spool_stable(mid, zeta, dt) else (low, mid)
+    raise ParameterError(
+        f"ActuatorParams.valve_frequency_hz = {f!r} is invalid: it must be <= {low:.4g} Hz "
+        f"for SimulatorConfig.substep_s = {dt:g} s and valve_damping = {zeta:g} (the RK4 "
+        "step would amplify the spool's mode); lower it or the substep"
+    )
 
 
 class Simulator:

@@ -93,12 +93,12 @@ def _spec(train=None, search=None, **top) -> dict:
 @pytest.mark.parametrize(
     ("data", "message"),
     [
-        (_spec(train={"episodes": "six"}), "[train] episodes = 'six' is invalid: it must be an integer"),
-        (_spec(train={"episodes": 1.5}), "[train] episodes = 1.5 is invalid: it must be an integer"),
+        (_spec(train={"episodes": "six"}), "[train] episodes = 'six' must be an integer"),
+        (_spec(train={"episodes": 1.5}), "[train] episodes = 1.5 must be an integer"),
         (_spec(train={"episodes": -5}), "[train] episodes must be >= 0, got -5"),
         (_spec(train={"episodes": 10**9}), "[train] episodes must be <= 100000"),
         (_spec(search={"kp_points": 10**9}), "SearchConfig.kp_points = 1000000000 is invalid: it must be >= 1 and <= 5000"),
-        (_spec(search={"kp_points": 2.5}), "SearchConfig.kp_points = 2.5 is invalid: it must be an integer"),
+        (_spec(search={"kp_points": 2.5}), "kp_points = 2.5 must be an integer"),
         (_spec(search={"ki_grid": [0.1] * 80, "kd_grid": [0.1] * 80}), "the search's 6410 runs"),
         (_spec(seeds=[0, -3]), "seeds: -3 is not an integer in [0, 4294967295]"),
     ],
@@ -289,11 +289,14 @@ def test_a_valve_faster_than_the_rk4_step_can_follow_is_refused():
     from stewart_pin.simulator import Simulator, SimulatorConfig
     from stewart_pin.trajectories import paper_case
 
-    with pytest.raises(ParameterError, match=r"valve_frequency_hz = 900.0 .* <= 397.9 Hz for"):
+    with pytest.raises(ParameterError, match=r"valve_frequency_hz = 900.0 .* <= 429.4 Hz for .* valve_damping = 0.7"):
         Simulator(paper_case(1), actuator=_actuator(valve_frequency_hz=900.0))
-    # the same valve on a step 4x finer is within reach
+    # the same valve on a step 4x finer is within reach, and so is an overdamped one's
+    # faster mode only on a finer step
     Simulator(paper_case(1), actuator=_actuator(valve_frequency_hz=900.0),
               config=SimulatorConfig(substep_s=2.5e-4))  # fmt: skip
+    with pytest.raises(ParameterError, match=r"<= 76.06 Hz .* valve_damping = 3"):
+        Simulator(paper_case(1), actuator=_actuator(valve_frequency_hz=200.0, valve_damping=3.0))
 
 
 # ---------------------------------------------------------------- controllers, checkpoints

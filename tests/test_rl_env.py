@@ -341,9 +341,14 @@ def test_termination_at_stroke_limits():
 
 
 def test_simulation_error_ends_episode_with_reason():
-    # a 20 ms RK4 step on a plant with 80-150 Hz modes diverges: SimulationError inside step
+    # a 20 ms RK4 step on a plant with stiff oil (bulk modulus 1e14 Pa: kHz modes) diverges:
+    # SimulationError inside step (the valve at 10 Hz, which that step still follows: the
+    # paper's 80 Hz one is refused up front)
+    from stewart_pin.hydraulics import ActuatorParams
+
     coarse = SimulatorConfig(substep_s=0.02, pid_period_s=0.02, record_period_s=0.02)
-    e = StewartPIDEnv(case=2, simulator_kwargs={"config": coarse})
+    stiff = ActuatorParams(valve_frequency_hz=10.0, bulk_modulus_pa=1e14)
+    e = StewartPIDEnv(case=2, simulator_kwargs={"config": coarse, "actuator": stiff})
     e.reset(seed=0)
     for _ in range(20):
         obs, reward, terminated, truncated, info = e.step(np.zeros(18, np.float32))

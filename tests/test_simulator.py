@@ -282,11 +282,15 @@ def test_scipy_integrator_agrees_with_the_compiled_rk4(model):
 
 
 def test_a_blow_up_raises_simulation_error_with_time_not_nan(model):
-    # a 10 ms step everywhere (no finer step near the stops) diverges
+    # a 10 ms step everywhere (no finer step near the stops) diverges; the valve at 20 Hz,
+    # which that step still follows (the paper's 80 Hz one is refused before any step)
+    from stewart_pin.hydraulics import ActuatorParams
+
     cfg = SimulatorConfig(
         substep_s=0.01, pid_period_s=0.02, record_period_s=0.01, end_stop_refine=1
     )
-    sim = Simulator(paper_case(2, duration_s=6.0), model=model, config=cfg)
+    valve = ActuatorParams(valve_frequency_hz=20.0)
+    sim = Simulator(paper_case(2, duration_s=6.0), model=model, config=cfg, actuator=valve)
     with pytest.raises(SimulationError) as err:
         sim.run()
     assert "t = " in str(err.value) and err.value.time_s < 6.0
