@@ -66,7 +66,9 @@ def test_a_cuda_device_without_cuda_is_refused(monkeypatch):
 def test_train_on_the_command_line_refuses_in_one_line(tmp_path, capsys):
     run = tmp_path / "run"
     argv = ["train", "--quiet", "--run-dir", str(run)]
-    _one_line_error(capsys, [*argv, "--duration-s", "4.5"], "--duration-s must be > the motion start")
+    _one_line_error(
+        capsys, [*argv, "--duration-s", "4.5"], "--duration-s must be > the motion start"
+    )
     _one_line_error(capsys, [*argv, "--seed", "-5"], "--seed = -5 is invalid")
     assert not run.exists()
 
@@ -134,13 +136,17 @@ def test_sweep_options_are_refused_before_anything_is_written(tmp_path, capsys, 
 def test_sweep_out_a_file_is_refused(tmp_path, capsys):
     blocker = tmp_path / "a_file"
     blocker.write_text("mine")
-    _one_line_error(capsys, ["sweep", str(EXAMPLE), "--out", str(blocker)], "is a file, not a directory")
+    _one_line_error(
+        capsys, ["sweep", str(EXAMPLE), "--out", str(blocker)], "is a file, not a directory"
+    )
     assert blocker.read_text() == "mine"
 
 
 @pytest.mark.parametrize("reps", ["0", "1000000000", "-3"])
 def test_sweep_report_reps_are_bounded(tmp_path, capsys, reps):
-    _one_line_error(capsys, ["sweep-report", str(tmp_path), "--reps", reps], "--reps must lie in [1, 200000]")
+    _one_line_error(
+        capsys, ["sweep-report", str(tmp_path), "--reps", reps], "--reps must lie in [1, 200000]"
+    )
 
 
 # ---------------------------------------------------------------- Gymnasium
@@ -289,7 +295,10 @@ def test_a_valve_faster_than_the_rk4_step_can_follow_is_refused():
     from stewart_pin.simulator import Simulator, SimulatorConfig
     from stewart_pin.trajectories import paper_case
 
-    with pytest.raises(ParameterError, match=r"valve_frequency_hz = 900.0 .* <= 429.4 Hz for .* valve_damping = 0.7"):
+    with pytest.raises(
+        ParameterError,
+        match=r"valve_frequency_hz = 900.0 .* <= 429.4 Hz for .* valve_damping = 0.7",
+    ):
         Simulator(paper_case(1), actuator=_actuator(valve_frequency_hz=900.0))
     # the same valve on a step 4x finer is within reach, and so is an overdamped one's
     # faster mode only on a finer step
@@ -305,7 +314,11 @@ def test_a_valve_faster_than_the_rk4_step_can_follow_is_refused():
     [
         ("pid+ff", [], "must hold an object of sections, got []"),
         ("pid+ff", False, "must hold an object of sections, got False"),
-        ("pid", {"actuator": {"bulk_modulus_pa": 1.2e9}}, "controller 'pid' has no model for it to set"),
+        (
+            "pid",
+            {"actuator": {"bulk_modulus_pa": 1.2e9}},
+            "controller 'pid' has no model for it to set",
+        ),
     ],
 )
 def test_controller_params_that_would_be_ignored_are_refused(tmp_path, name, content, message):
@@ -349,5 +362,7 @@ def test_a_learner_checkpoint_without_a_critic_is_refused(tmp_path):
     from rl.checkpoint import CheckpointError, check_payload, load
 
     path = _variant(tmp_path, lambda p: p.update(kind="agent"))
-    with pytest.raises(CheckpointError, match=r"\(kind 'agent'\) lacks the learner state \['critic'"):
+    with pytest.raises(
+        CheckpointError, match=r"\(kind 'agent'\) lacks the learner state \['critic'"
+    ):
         check_payload(load(path), path)
