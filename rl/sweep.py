@@ -580,11 +580,7 @@ class _RayPool:
             # a cluster on this machine's loopback is joined on the loopback (else Ray
             # would look for it at the machine's network address)
             join = ray_on_loopback() if is_loopback_address(address) else contextlib.nullcontext()
-            late = (
-                f"--address {address}: the cluster did not accept this driver within "
-                f"{RAY_INIT_TIMEOUT_S:g} s (is it a Ray GCS port?)"
-            )
-            with join, _deadline(RAY_INIT_TIMEOUT_S, late):
+            with join:
                 ray.init(address=address, log_to_driver=False, logging_level=logging.ERROR)
         self.address = ray.get_runtime_context().gcs_address
         self.slots = max(1, int(ray.cluster_resources().get("CPU", 1)))
@@ -898,10 +894,9 @@ MAX_NUM_CPUS = 1024
 """Most CPUs of the local Ray (``--num-cpus``): one worker process, with its own copy of
 the plant and learner, per CPU; a bound against a typo, not a machine's size."""
 RAY_CONNECT_TIMEOUT_S = 10.0
-"""How long ``--address host:port`` may take to accept a TCP connection."""
-RAY_INIT_TIMEOUT_S = 60.0
-"""How long joining a reachable cluster (``ray.init``) may take before the sweep gives up
-(Ray itself retries an unanswering GCS without end)."""
+"""How long ``--address host:port`` may take to accept a TCP connection, and then to
+complete a gRPC (HTTP/2) handshake as a Ray GCS does: ``ray.init`` itself retries an
+address that does not answer as a GCS without end, deaf to Ctrl-C for 30 s at a time."""
 
 
 class RayConnectError(RuntimeError):
@@ -927,27 +922,22 @@ def check_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> Non
             f"--address {address}: no Ray cluster answers there within {timeout_s:g} s "
             f"({exc.strerror or exc}); start one (ray start --head) or leave out --address"
         ) from None
+    if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
+        return  # a TLS cluster's handshake needs its certificates: Ray's to check
+    import grpc
 
-
-@contextlib.contextmanager
-def _deadline(seconds: float, message: str) -> Any:
-    """RayConnectError(message) if the block takes longer than ``seconds`` (main thread)."""
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def expire(signum: int, frame: object) -> None:
-        raise RayConnectError(message)
-
-    previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
+    target = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+    channel = grpc.insecure_channel(target)
     try:
-        yield
+        grpc.channel_ready_future(channel).result(timeout=timeout_s)
+    except grpc.FutureTimeoutError:
+        raise RayConnectError(
+            f"--address {address}: something listens there but does not answer as a Ray "
+            f"cluster (no gRPC handshake within {timeout_s:g} s); give the head's GCS port "
+            "(ray start --head prints it) or leave out --address"
+        ) from None
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, previous)
+        channel.close()
 
 
 def check_options(args: Args) -> str | None:
