@@ -133,6 +133,21 @@ def test_sweep_options_are_refused_before_anything_is_written(tmp_path, capsys, 
     assert not out.exists()
 
 
+def test_an_address_that_does_not_speak_grpc_is_refused_in_bounded_time():
+    import socket
+    import time
+
+    from rl.sweep import RayConnectError, check_address
+
+    with socket.socket() as silent:  # accepts connections, never answers
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(4)
+        t0 = time.monotonic()
+        with pytest.raises(RayConnectError, match="does not answer as a Ray cluster"):
+            check_address(f"127.0.0.1:{silent.getsockname()[1]}", timeout_s=1.0)
+        assert time.monotonic() - t0 < 10
+
+
 def test_sweep_out_a_file_is_refused(tmp_path, capsys):
     blocker = tmp_path / "a_file"
     blocker.write_text("mine")
