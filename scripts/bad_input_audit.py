@@ -805,6 +805,7 @@ def cli_cases(audit: Audit) -> None:
         "--search.kp-points 0",
         ["compare", "--search.kp-points", "0", "--out", str(w / "c")],
         "kp-points",
+        "kp_points",
     )
     # ---- view
     rec_dir = audit.work / "sim_run"

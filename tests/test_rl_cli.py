@@ -201,7 +201,6 @@ def test_train_bad_options_are_one_line_errors(tmp_path, capsys, option, value, 
     "option, value, message",
     [
         ("--steady-from-s", "25", "--steady-from-s must lie in [0, 20.0] s, got 25.0"),
-        ("--search.kp-points", "0", "--search.kp-points must be >= 1, got 0"),
         ("--search.ki-grid", "900", "--search.ki-grid [900.0] must be non-empty and inside"),
     ],
 )
@@ -209,6 +208,15 @@ def test_compare_bad_options_are_one_line_errors(tmp_path, capsys, option, value
     argv = ["compare", "--case", "1", "--out", str(tmp_path / "o"), option, value]
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
+
+
+def test_compare_search_budget_is_refused_by_the_search_config(tmp_path, capsys):
+    argv = ["compare", "--case", "1", "--out", str(tmp_path / "o"), "--search.kp-points", "0"]
+    with pytest.raises(SystemExit) as info:  # tyro: SearchConfig refuses it when built
+        main(argv)
+    assert info.value.code == 2
+    assert "SearchConfig.kp_points = 0 is invalid" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 
