@@ -1106,13 +1106,16 @@ def interruption_cases(audit: Audit) -> list[Case]:
 
     case = Case("exposure", "MeshcatServer(host='0.0.0.0'): the ZMQ port", ["MeshcatServer"])
     with MeshcatServer(port=0, host="0.0.0.0") as srv:
-        assert srv.zmq_url is not None
+        assert srv.zmq_url is not None  # a version without zmq_host binds it on the host
         case.outcome = "clear" if srv.zmq_url.startswith("tcp://127.0.0.1:") else "silent"
         case.detail = f"web {srv.web_url}, zmq {srv.zmq_url}"
     results.append(case)
-    from viz.cli import _exposure_warning
+    try:
+        from viz.cli import _exposure_warning
 
-    warning = _exposure_warning("0.0.0.0", "127.0.0.1")
+        warning = _exposure_warning("0.0.0.0", "127.0.0.1")
+    except ImportError:  # a version without the warning
+        warning = None
     case = Case("exposure", "view --host 0.0.0.0: a warning", ["view", "--host", "0.0.0.0"])
     case.outcome = "clear" if warning and "\n" not in warning else "silent"
     case.detail = warning or "no warning"
