@@ -1096,6 +1096,9 @@ def interruption_cases(audit: Audit) -> list[Case]:
         left = [k for k in kids if not gone(k)]
         case.outcome = "clear" if not left else "hang"
         case.detail = f"exit {view.returncode}; servers left: {left}"
+        for pid in left:  # the audit leaves no orphan of its own behind
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
     except subprocess.TimeoutExpired:
         view.kill()
         case.outcome = "hang"
