@@ -110,7 +110,7 @@ MAX_VALVE_FREQUENCY_HZ = 1000.0
 """Largest spool natural frequency, Hz: high-response servo valves reach a few hundred Hz
 at -90° phase, piezo-driven pilot stages about 1 kHz; the paper's valve is 80 Hz. The
 simulator also bounds it by its RK4 step (``Simulator``: a spool faster than the step
-can follow is integrated unstably; 1e9 Hz ran with the platform never rising)."""
+can follow is integrated unstably; at 1e9 Hz the platform never rises)."""
 
 
 @dataclass(frozen=True)

@@ -35,8 +35,8 @@ MAX_LENGTH_M = 100.0
 """Largest length of any geometry or inertia field (radius, height, stroke, centre of
 mass), m: ten times the largest hexapods built (flight-simulator motion bases and
 telescope secondary-mirror hexapods have legs of a few metres). Past it a value is a
-typo or a unit slip (mm given as m), not a platform; a stroke of 1e6 m or a centre of mass
-at 1e9 m ran without a word."""
+typo or a unit slip (mm given as m), not a platform (a stroke of 1e6 m, a centre of mass
+at 1e9 m)."""
 _LENGTH = Range(gt=0, le=MAX_LENGTH_M)
 _OFFSET = Range(ge=-MAX_LENGTH_M, le=MAX_LENGTH_M)
 

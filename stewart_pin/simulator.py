@@ -233,7 +233,7 @@ def _spool_stable(frequency_hz: float, damping: float, substep_s: float) -> bool
 
 def _check_valve_step(actuator: ActuatorParams, config: SimulatorConfig) -> None:
     """ParameterError if the RK4 step cannot follow the spool: its mode would grow each
-    step (a 1e9 Hz valve ran with the platform never rising). 429 Hz for the default
+    step (with a 1e9 Hz valve the platform never rises). 429 Hz for the default
     damping 0.7 at the 1 ms step; the paper's 80 Hz valve allows steps up to 5.4 ms."""
     if config.integrator != "rk4":
         return
