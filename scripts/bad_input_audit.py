@@ -1016,8 +1016,13 @@ def interruption_cases(audit: Audit) -> list[Case]:
     proc = subprocess.Popen(
         argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True, env=env
     )
-    t0 = time.monotonic()  # set-up begins once the run's lock is taken: imports, env, baseline
-    while not (run / ".lock").exists() and proc.poll() is None and time.monotonic() - t0 < 120:
+    # set-up begins once the run's lock is taken (inside the run or, .NAME.lock, beside it):
+    # the imports, the env, the PID baseline, before episode 1
+    locks = (run / ".lock", run.parent / f".{run.name}.lock")
+    t0 = time.monotonic()
+    while (
+        not any(p.exists() for p in locks) and proc.poll() is None and time.monotonic() - t0 < 120
+    ):
         time.sleep(0.02)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)
@@ -1032,7 +1037,9 @@ def interruption_cases(audit: Audit) -> list[Case]:
         )
         if "Traceback" in err:
             case.outcome = "traceback"
-        elif proc.returncode == 130 and len(lines) == 1 and not half:
+        # -2: ended by SIGINT itself, which a shell reports as 130 too (CPython does so at
+        # exit when the interrupt landed inside code an extension ran while importing)
+        elif proc.returncode in (130, -signal.SIGINT) and len(lines) == 1 and not half:
             case.outcome = "clear"
         else:
             case.outcome = "misleading"
