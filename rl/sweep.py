@@ -924,7 +924,10 @@ def check_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> Non
         ) from None
     if os.environ.get("RAY_USE_TLS", "0").lower() in ("1", "true"):
         return  # a TLS cluster's handshake needs its certificates: Ray's to check
-    import grpc
+    try:
+        import grpc  # grpcio: not among Ray's own requirements, so only where installed
+    except ImportError:
+        return
 
     target = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
     channel = grpc.insecure_channel(target)
