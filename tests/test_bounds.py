@@ -139,6 +139,7 @@ def test_an_address_that_does_not_speak_grpc_is_refused_in_bounded_time():
 
     from rl.sweep import RayConnectError, check_address
 
+    pytest.importorskip("grpc")
     with socket.socket() as silent:  # accepts connections, never answers
         silent.bind(("127.0.0.1", 0))
         silent.listen(4)
