@@ -198,7 +198,9 @@ def parameter_cases(audit: Audit) -> None:
         for f in dataclasses.fields(cls):
             default = getattr(cls(), f.name)
             if isinstance(default, bool) or not isinstance(default, int | float | tuple):
-                bads = {"number-for-" + type(default).__name__: 3.5, "None": None}
+                bads = {"number-for-" + type(default).__name__: 3.5}
+                if default is not None:  # None where None is the default is valid
+                    bads["None"] = None
             elif isinstance(default, tuple):
                 bads = {"nan-element": (float("nan"),) * len(default)}
                 bads["one-more"] = (*default, 1.0)
@@ -703,7 +705,7 @@ def cli_cases(audit: Audit) -> None:
         "--episode-steps 0": (["--episode-steps", "0"], "episode-steps"),
         "--agent-start-s 4.01": (["--agent-start-s", "4.01"], "agent_start_s"),
         "--agent-start-s 30": (["--agent-start-s", "30"], "agent_start_s"),
-        "--agent-start-s nan": (["--agent-start-s", "nan"], "agent_start_s"),
+        "--agent-start-s nan": (["--agent-start-s", "nan"], "agent_start_s", "agent-start-s"),
         "--duration-s 6.01": (["--duration-s", "6.01"], "duration"),
         "--duration-s nan": (["--duration-s", "nan"], "duration"),
         "--error-scale-m inf": (["--error-scale-m", "inf"], "error-scale", "error_scale"),
