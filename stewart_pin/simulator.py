@@ -52,7 +52,9 @@ and cause; the simulator never returns NaN.  Contact with an end stop is reporte
 
 from __future__ import annotations
 
+import cmath
 import dataclasses
+import math
 import time as _time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -211,6 +213,44 @@ class _Buffers:
     current: list = field(default_factory=list)
 
 
+def _rk4_growth(z: complex) -> float:
+    """|R(z)| of classic RK4, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24: the factor by which one
+    step scales a linear mode with z = λ·dt (stable while <= 1; Hairer & Wanner, Solving
+    ODEs II, §IV.2)."""
+    return abs(1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24)
+
+
+def _spool_stable(frequency_hz: float, damping: float, substep_s: float) -> bool:
+    """Whether RK4 with ``substep_s`` keeps the spool's two modes (second order, natural
+    frequency ``frequency_hz``, damping ratio ``damping``) from growing."""
+    omega = 2 * math.pi * frequency_hz
+    root = cmath.sqrt(damping**2 - 1)
+    return all(
+        _rk4_growth(omega * (-damping + sign * root) * substep_s) <= 1 + 1e-12
+        for sign in (1.0, -1.0)
+    )
+
+
+def _check_valve_step(actuator: ActuatorParams, config: SimulatorConfig) -> None:
+    """ParameterError if the RK4 step cannot follow the spool: its mode would grow each
+    step (with a 1e9 Hz valve the platform never rises). 429 Hz for the default
+    damping 0.7 at the 1 ms step; the paper's 80 Hz valve allows steps up to 5.4 ms."""
+    if config.integrator != "rk4":
+        return
+    f, zeta, dt = actuator.valve_frequency_hz, actuator.valve_damping, config.substep_s
+    if _spool_stable(f, zeta, dt):
+        return
+    low, high = 0.0, f  # the largest stable frequency, for the message
+    for _ in range(50):
+        mid = (low + high) / 2
+        low, high = (mid, high) if _spool_stable(mid, zeta, dt) else (low, mid)
+    raise ParameterError(
+        f"ActuatorParams.valve_frequency_hz = {f!r} is invalid: it must be <= {low:.4g} Hz "
+        f"for SimulatorConfig.substep_s = {dt:g} s and valve_damping = {zeta:g} (the RK4 "
+        "step would amplify the spool's mode); lower it or the substep"
+    )
+
+
 class Simulator:
     """Electro-hydraulic Stewart platform under six PID controllers.
 
@@ -272,6 +312,7 @@ class Simulator:
         self.inertia = inertia or Inertia()
         self.actuator = actuator or ActuatorParams()
         self.config = config or SimulatorConfig()
+        _check_valve_step(self.actuator, self.config)
         self.record = record
         self.track_step_peak = False
         """If True, every :meth:`step` sets ``step_peak_abs_error_m``: each leg's largest |e|
