@@ -133,12 +133,12 @@ def ladder_runs(env_kwargs: dict, ff_policy: Path | None, case: int) -> tuple[di
     """The feedforward rungs (paper gains in the same env but for the controller) and the
     agent on top of pid+ff+load when a policy is found; (runs, why the last is missing)."""
     from rl.env import StewartPIDEnv
-    from rl.rollout import fixed_gains_rollout, rollout
 
     runs = {}
     for name in ("pid+ff", "pid+ff+load", "pid+ff+load+preview"):
-        env = StewartPIDEnv(**{**env_kwargs, "controller": name}, record=True)
-        runs[name] = fixed_gains_rollout(env, 8000.0, 0.1, 0.1)
+        kwargs = {**env_kwargs, "controller": name}
+        env = StewartPIDEnv(**kwargs, record=True)
+        runs[name] = remembered_fixed_gains(env, kwargs, 8000.0, 0.1, 0.1)
     policy = ff_policy or default_policy(case, "pid+ff+load")
     if not policy.exists():
         return (
@@ -150,8 +150,35 @@ def ladder_runs(env_kwargs: dict, ff_policy: Path | None, case: int) -> tuple[di
         raise ValueError(
             f"{policy} was trained on controller {kwargs.get('controller', 'pid')!r}, not 'pid+ff+load'"
         )
-    runs["ddpg_pid+ff+load"] = rollout(env, agent.policy)
+    runs["ddpg_pid+ff+load"] = remembered_policy(env, kwargs, agent, policy)
     return runs, None
+
+
+def remembered_fixed_gains(
+    env: StewartPIDEnv, env_kwargs: dict[str, Any], kp: Any, ki: Any, kd: Any
+) -> Rollout:
+    """``fixed_gains_rollout(env, kp, ki, kd)`` of the recording env ``env`` made from
+    ``env_kwargs``, remembered by digest (:func:`rl.rollout.remembered_rollout`)."""
+    from rl.rollout import fixed_gains_rollout, remembered_rollout, rollout_digest
+
+    gains = [np.broadcast_to(np.asarray(g, dtype=float), (6,)).tolist() for g in (kp, ki, kd)]
+    digest = rollout_digest({**env_kwargs, "record": True}, f"fixed gains {json.dumps(gains)}")
+    return remembered_rollout(digest, lambda: fixed_gains_rollout(env, kp, ki, kd))
+
+
+def remembered_policy(
+    env: StewartPIDEnv, env_kwargs: dict[str, Any], agent: DDPG, policy: Path
+) -> Rollout:
+    """``rollout(env, agent.policy)`` of the recording env made from ``env_kwargs`` under
+    the policy file ``policy``, remembered by digest (the file's bytes, the networks'
+    code, PyTorch's version and thread count among its inputs)."""
+    import torch
+
+    from rl.rollout import remembered_rollout, rollout, rollout_digest
+
+    what = f"policy, torch threads {torch.get_num_threads()}"
+    digest = rollout_digest({**env_kwargs, "record": True}, what, policy)
+    return remembered_rollout(digest, lambda: rollout(env, agent.policy))
 
 
 def study_fixed_gains(case: int) -> dict[str, Any] | None:
@@ -299,7 +326,6 @@ def compare(args: Args, out: Path) -> int:
     import torch
     from tqdm import tqdm
 
-    from rl.rollout import fixed_gains_rollout, rollout
     from rl.search import SearchResult, best_fixed_gains
     from stewart_pin.outputs import atomic_write_json, atomic_write_text
 
@@ -324,8 +350,8 @@ def compare(args: Args, out: Path) -> int:
     t0 = time.perf_counter()
 
     pid_gains = (8000.0, 0.1, 0.1)
-    pid = fixed_gains_rollout(env, *pid_gains)
-    ddpg = rollout(env, agent.policy)
+    pid = remembered_fixed_gains(env, env_kwargs, *pid_gains)
+    ddpg = remembered_policy(env, env_kwargs, agent, policy)
     pid_err = pid.max_abs_error_m(motion_start)
     shipped = study_fixed_gains(args.case) if args.fixed_gains == "study" else None
     if shipped is not None:
@@ -339,8 +365,8 @@ def compare(args: Args, out: Path) -> int:
             f"searched on this trajectory by {len(found.evaluations)} runs of `rl/search.py` "
             "(selection on the reported trajectory: an optimistic bound for fixed gains)"
         )
-    best = fixed_gains_rollout(env, found.kp, found.ki, found.kd)
-    transient = start_transient(env, pid_err)
+    best = remembered_fixed_gains(env, env_kwargs, found.kp, found.ki, found.kd)
+    transient = start_transient(env, pid_err, env_kwargs)
     # the largest reduction of each cylinder that any fixed-gain run of this comparison
     # reached (search candidates and the box corners), whatever it did to the others
     fixed_runs = [e["max_abs_error_m"] for e in found.evaluations]
@@ -492,12 +518,16 @@ def check_options(args: Args, env: StewartPIDEnv) -> str | None:
     return None
 
 
-def start_transient(env: StewartPIDEnv, pid_peak_m: np.ndarray) -> dict[str, Any]:
+def start_transient(
+    env: StewartPIDEnv, pid_peak_m: np.ndarray, env_kwargs: dict[str, Any] | None = None
+) -> dict[str, Any]:
     """|e| one PID period after the motion starts, under uniform gains at the 8 box corners.
 
     During the first PID period after the motion start the valve current was computed
     from the error at the motion start (about zero), so this error is nearly the same for
     every gain in the box; it is a floor under the peak the metric window contains.
+    Given the ``env_kwargs`` ``env`` was made from, the corner runs are remembered by
+    digest (:func:`remembered_fixed_gains`).
     """
     from rl.rollout import fixed_gains_rollout
 
@@ -509,7 +539,11 @@ def start_transient(env: StewartPIDEnv, pid_peak_m: np.ndarray) -> dict[str, Any
     for kp in box.kp:
         for ki in box.ki:
             for kd in box.kd:
-                ro = fixed_gains_rollout(env, kp, ki, kd)
+                ro = (
+                    fixed_gains_rollout(env, kp, ki, kd)
+                    if env_kwargs is None
+                    else remembered_fixed_gains(env, env_kwargs, kp, ki, kd)
+                )
                 rec = ro.recording
                 values.append(np.abs(rec.error_m[np.argmin(np.abs(rec.t_s - at))]))
                 peaks.append(

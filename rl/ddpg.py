@@ -27,6 +27,7 @@ Choices the paper leaves open, written where they are made:
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field, fields
@@ -544,12 +545,6 @@ class DDPG:
         self._soft_targets = _SoftTargets(
             [(self.actor_target, self.actor), (self.critic_target, self.critic)]
         )
-        self.actor_optimizer = _optimizer(
-            _param_groups(self.actor, config.l2), config.actor_lr, config
-        )
-        self.critic_optimizer = _optimizer(
-            _param_groups(self.critic, config.l2), config.critic_lr, config
-        )
         seeds = np.random.SeedSequence(config.seed).spawn(4)
         self.sample_rng = np.random.default_rng(seeds[0])
         self.noise = make_noise((self.act_dim,), config.noise, np.random.default_rng(seeds[1]))
@@ -575,6 +570,22 @@ class DDPG:
         assert isinstance(action_space, gym.spaces.Box)  # box_dims checked it
         low, high = action_space.low.astype(np.float64), action_space.high.astype(np.float64)
         self._action_mid, self._action_half = (high + low) / 2.0, (high - low) / 2.0
+
+    @functools.cached_property
+    def actor_optimizer(self) -> torch.optim.Optimizer:
+        """The actor's optimiser, built on first use: an agent that only acts (a policy
+        loaded by ``evaluate``, ``compare`` or the viewer) never imports
+        ``torch._dynamo`` (~2 CPU-s), which PyTorch's optimisers load on first use."""
+        return _optimizer(
+            _param_groups(self.actor, self.config.l2), self.config.actor_lr, self.config
+        )
+
+    @functools.cached_property
+    def critic_optimizer(self) -> torch.optim.Optimizer:
+        """The critic's optimiser, built on first use (see :attr:`actor_optimizer`)."""
+        return _optimizer(
+            _param_groups(self.critic, self.config.l2), self.config.critic_lr, self.config
+        )
 
     # ----------------------------------------------------------------------------- acting
     def to_env_action(self, normalised: np.ndarray) -> np.ndarray:

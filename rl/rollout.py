@@ -8,6 +8,7 @@ import json
 import os
 import pickle
 import sys
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -17,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from rl.env import StewartPIDEnv, action_from_gains
+from stewart_pin.recording import Recording
 
 if TYPE_CHECKING:
     from rl.vector_env import StewartPIDVectorEnv
@@ -299,3 +301,140 @@ def pid_baseline_max_abs_error_m(env: StewartPIDEnv, from_s: float) -> np.ndarra
         except (OSError, OutputError):  # a read-only home (or a FIFO there): not remembered
             pass
     return value
+
+
+class ErrorTrace:
+    """The errors of a run on the simulator's record grid (``record_period_s``): what a
+    comparison reads of a :class:`~stewart_pin.recording.Recording` (its metrics, with
+    the Recording's own code), kept when the other signals are not (1.1 MB for 20 s at
+    1 ms instead of ~16 MB)."""
+
+    def __init__(self, t_s: np.ndarray, error_m: np.ndarray) -> None:
+        self.t_s = np.asarray(t_s, dtype=float)
+        self.error_m = np.asarray(error_m, dtype=float)
+
+    @classmethod
+    def of(cls, recording: Any) -> ErrorTrace:
+        """The trace of a Recording (or of a trace)."""
+        return cls(recording.t_s, recording.error_m)
+
+    # the Recording's metrics, the same functions (they read only t_s and error_m)
+    window = Recording.window
+    _window_errors = Recording._window_errors
+    max_abs_error_m = Recording.max_abs_error_m
+    signed_peak_error_m = Recording.signed_peak_error_m
+    max_error_m = Recording.max_error_m
+    min_error_m = Recording.min_error_m
+    rms_error_m = Recording.rms_error_m
+
+
+_ROLLOUT_FIELDS = (
+    "t_s",
+    "delta_l_m",
+    "reference_delta_l_m",
+    "error_m",
+    "current_ma",
+    "kp",
+    "ki",
+    "kd",
+    "reward",
+)
+REMEMBERED_ROLLOUTS = 64
+"""How many remembered rollouts :func:`remembered_rollout` keeps in the cache directory
+(~1.5 MB each for 20 s; the least recently used go first)."""
+
+
+@functools.lru_cache(maxsize=1)
+def _policy_fingerprint() -> str:
+    """:func:`_code_fingerprint` and what a policy's actions depend on besides its file:
+    the networks' code (``rl/ddpg.py``, ``rl/checkpoint.py``) and PyTorch's version."""
+    import torch
+
+    h = hashlib.sha256(_code_fingerprint().encode())
+    h.update(torch.__version__.encode())
+    here = Path(__file__).parent
+    for p in (here / "ddpg.py", here / "checkpoint.py"):
+        h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def rollout_digest(env_kwargs: dict[str, Any], what: str, policy: Path | None = None) -> str:
+    """Digest of one deterministic rollout: the env ``StewartPIDEnv(**env_kwargs)`` (its
+    pickle before the first reset: every setting), ``what`` drives it (e.g. the gains, as
+    text) and, for a policy, the file's bytes and the networks' code; and the code
+    (:func:`_code_fingerprint`)."""
+    env = StewartPIDEnv(**env_kwargs)
+    h = hashlib.sha256((_policy_fingerprint() if policy else _code_fingerprint()).encode())
+    h.update(pickle.dumps(env, protocol=5))
+    h.update(what.encode())
+    if policy is not None:
+        h.update(hashlib.sha256(Path(policy).read_bytes()).digest())
+    return h.hexdigest()[:32]
+
+
+def _save_rollout(path: Path, ro: Rollout) -> None:
+    import io
+
+    from stewart_pin.outputs import atomic_write_bytes
+
+    arrays = {f"ro/{k}": getattr(ro, k) for k in _ROLLOUT_FIELDS}
+    arrays.update({f"term/{k}": v for k, v in ro.reward_terms.items()})
+    arrays["trace/t_s"], arrays["trace/error_m"] = ro.recording.t_s, ro.recording.error_m
+    meta = {"terminated": ro.terminated, "truncated": ro.truncated, "failure": ro.failure}
+    arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_bytes(path, buf.getvalue())
+    files = sorted(path.parent.glob("rollout-*.npz"), key=lambda p: p.stat().st_mtime)
+    for old in files[:-REMEMBERED_ROLLOUTS]:
+        old.unlink(missing_ok=True)
+
+
+def _load_rollout(path: Path) -> Rollout | None:
+    """The remembered rollout, or None where the file is missing, damaged or incomplete."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(bytes(z["meta"]).decode())
+            ro = Rollout(
+                **{k: z[f"ro/{k}"] for k in _ROLLOUT_FIELDS},
+                reward_terms={k[5:]: z[k] for k in z.files if k.startswith("term/")},
+                terminated=bool(meta["terminated"]),
+                truncated=bool(meta["truncated"]),
+                failure=meta["failure"],
+                recording=ErrorTrace(z["trace/t_s"], z["trace/error_m"]),
+            )
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile):
+        return None
+    n = len(ro.t_s)
+    rows_ok = all(getattr(ro, k).shape[:1] == (n,) for k in _ROLLOUT_FIELDS)
+    t, e = ro.recording.t_s, ro.recording.error_m
+    if not (n and rows_ok and t.ndim == 1 and e.shape == (len(t), 6) and np.all(np.isfinite(e))):
+        return None
+    path.touch()  # recently used
+    return ro
+
+
+def remembered_rollout(digest: str, run: Callable[[], Rollout]) -> Rollout:
+    """``run()`` (a rollout of a recording env) with its recording cut to an
+    :class:`ErrorTrace`, remembered in :func:`baseline_cache_dir` under ``digest``
+    (:func:`rollout_digest`): a later call with the same digest reads it back (the same
+    numbers: the arrays are stored exactly) instead of simulating.  A damaged file is
+    recomputed and rewritten; with the cache off, ``run()`` each time.
+    """
+    cache = baseline_cache_dir()
+    path = None if cache is None else cache / f"rollout-{digest}.npz"
+    if path is not None and path.exists():
+        found = _load_rollout(path)
+        if found is not None:
+            return found
+    ro = run()
+    if ro.recording is None:
+        raise ValueError("remembered_rollout needs a recording env (record=True)")
+    ro.recording = ErrorTrace.of(ro.recording)
+    if path is not None:
+        try:
+            _save_rollout(path, ro)
+        except OSError:  # a read-only cache: the value is still right, only not remembered
+            pass
+    return ro

@@ -96,9 +96,12 @@ anti-windup acting on the sum.
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import hashlib
 import json
 import math
+import pickle
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -362,6 +365,32 @@ def reference_hydraulics(
 
 
 # ---------------------------------------------------------------- reference side
+_SIGNALS_MEMO: collections.OrderedDict[bytes, dict[str, np.ndarray]] = collections.OrderedDict()
+""":func:`reference_signals` results of this process, by a digest of their inputs."""
+_SIGNALS_MEMO_SIZE = 16
+"""How many results it keeps (the least recently used go first); ~1 MB each at 20 s on
+the 1 ms PID grid."""
+
+
+def _signals_key(
+    trajectory: Any, t: np.ndarray, actuator: ActuatorParams, model: Any, load: bool
+) -> bytes | None:
+    """Digest of everything :func:`reference_signals` reads, or None (not memoised) where a
+    trajectory cannot be pickled (then its value cannot be told apart from another's)."""
+    if isinstance(trajectory, PreviewReference):  # its own quadrature memo is no input
+        shape: Any = ("preview", trajectory.trajectory, trajectory.window_s)
+    else:
+        shape = trajectory
+    bodies = (model.geometry, model.inertia) if load and model is not None else None
+    try:
+        blob = pickle.dumps((shape, actuator, bodies, load), protocol=5)
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return None
+    h = hashlib.sha256(blob)
+    h.update(np.ascontiguousarray(t, dtype=float).tobytes())
+    return h.digest()
+
+
 def reference_signals(
     trajectory: Trajectory,
     times_s: ArrayLike,
@@ -371,6 +400,11 @@ def reference_signals(
 ) -> dict[str, np.ndarray]:
     """What the feedforward needs from the reference at ``times_s`` (N,), each (N, 6).
 
+    Remembered for the process (the load's inverse dynamics cost one Pinocchio call per
+    sample, ~1.5 CPU-s for 20 s on the 1 ms PID grid): the plants of a vector env, the
+    envs of a comparison or a validation set that bind the same controller to the same
+    reference compute it once.  The arrays returned are the caller's own copies.
+
     ``velocity_m_s``: piston velocities ``J(pose_r) · twist_r`` from the analytic pose
     rates; with ``load`` (needs ``model``, a :class:`~stewart_pin.model.StewartModel`):
     ``force_n``, the hydraulic force ``p_A A_A − p_B A_B`` the cylinders must produce
@@ -378,9 +412,32 @@ def reference_signals(
     ``force_rate_n_s``, its time derivative (central differences on ``times_s``, which must
     be evenly spaced; one-sided where the stencil would straddle a kink of the reference).
     """
+    t = np.asarray(times_s, dtype=float)
+    if load and model is None:
+        raise ControllerError("reference_signals: the load's inverse dynamics need a model")
+    key = _signals_key(trajectory, t, actuator, model, load)
+    found = _SIGNALS_MEMO.get(key) if key is not None else None
+    if found is None:
+        found = _reference_signals(trajectory, t, actuator, model, load)
+        if key is not None:
+            _SIGNALS_MEMO[key] = found
+            while len(_SIGNALS_MEMO) > _SIGNALS_MEMO_SIZE:
+                _SIGNALS_MEMO.popitem(last=False)
+    elif key is not None:
+        _SIGNALS_MEMO.move_to_end(key)
+    return {k: v.copy() for k, v in found.items()}
+
+
+def _reference_signals(
+    trajectory: Trajectory,
+    t: np.ndarray,
+    actuator: ActuatorParams,
+    model: StewartModel | None,
+    load: bool,
+) -> dict[str, np.ndarray]:
+    """:func:`reference_signals` computed."""
     from stewart_pin import kinematics
 
-    t = np.asarray(times_s, dtype=float)
     geometry = trajectory.geometry
     pose, dpose, ddpose = trajectory.pose_rates(t)
     twist, twist_dot = kinematics.twist_rates(pose, dpose, ddpose)
@@ -389,8 +446,7 @@ def reference_signals(
     out = {"velocity_m_s": velocity}
     if not load:
         return out
-    if model is None:
-        raise ControllerError("reference_signals: the load's inverse dynamics need a model")
+    assert model is not None  # reference_signals checked it
     wrench = np.empty((len(t), 6))
     for k in range(len(t)):
         m, h = model.reduced_dynamics(pose[k], twist[k])
@@ -703,9 +759,9 @@ class Controller:
         lead = self.lead_s(pid_period_s)
         load = self.mode >= 2
         if load and (model.inertia != self.inertia or model.geometry != geometry):
-            from stewart_pin.model import StewartModel
+            from stewart_pin.model import shared_model
 
-            model = StewartModel(geometry, self.inertia)
+            model = shared_model(geometry, self.inertia)
         times = pid_times_s + lead
         shaped: Any = trajectory
         if preview_s > 0 and self.preview_mode == "window":

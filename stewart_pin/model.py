@@ -61,6 +61,7 @@ from stewart_pin.urdf import build_urdf
 __all__ = [
     "ModelError",
     "StewartModel",
+    "shared_model",
     "ForwardDynamicsResult",
     "InverseDynamicsResult",
     "GRAVITY_MPS2",
@@ -621,3 +622,23 @@ class StewartModel:
         kinetic = pin.computeKineticEnergy(self.model, self.data, q, v)
         potential = pin.computePotentialEnergy(self.model, self.data, q)
         return float(kinetic), float(potential)
+
+
+_SHARED: dict[tuple[Geometry, Inertia], StewartModel] = {}
+
+
+def shared_model(geometry: Geometry | None = None, inertia: Inertia | None = None) -> StewartModel:
+    """The process's one :class:`StewartModel` of ``geometry`` and ``inertia`` (defaults:
+    Table 1's), built on first use (~15 ms and the numba kernels' load).
+
+    What a :class:`~stewart_pin.simulator.Simulator` built without a ``model`` uses: every
+    simulator, env and controller plan of the process on the same platform reads one
+    model.  Its methods keep no state between calls (``data`` is scratch space), so
+    sharing it within a thread is safe; a thread of its own should build its own
+    ``StewartModel``.
+    """
+    key = (Geometry() if geometry is None else geometry, Inertia() if inertia is None else inertia)
+    model = _SHARED.get(key)
+    if model is None:
+        model = _SHARED[key] = StewartModel(*key)
+    return model

@@ -60,7 +60,6 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from stewart_pin import hydraulics, kinematics
 from stewart_pin import sim_kernels as K
@@ -267,8 +266,9 @@ class Simulator:
     record : bool
         Keep the whole run for :meth:`recording` (off saves memory in RL training).
     model : StewartModel, optional
-        A model already built for the same geometry and inertia (saves the URDF build);
-        one built for other parameters raises ParameterError.
+        A model built for the same geometry and inertia; one built for other parameters
+        raises ParameterError.  Default: the process's shared one
+        (:func:`stewart_pin.model.shared_model`).
     controller : Controller or str, optional
         What turns the reference and the measurements into the valve currents
         (:mod:`stewart_pin.controllers`): ``"pid"`` (default), ``"pid+ff"``,
@@ -297,7 +297,7 @@ class Simulator:
         model=None,
         controller: Controller | str | None = None,
     ):
-        from stewart_pin.model import StewartModel  # Pinocchio import kept out of module import
+        from stewart_pin.model import shared_model  # Pinocchio import kept out of module import
 
         for name, value, cls in (
             ("trajectory", trajectory, Trajectory),
@@ -321,7 +321,7 @@ class Simulator:
         between two agent samples. Off by default (it costs the outputs of those samples)."""
         self.step_peak_abs_error_m = np.zeros(6)
         """Largest |e| of each leg over the last step, m (``track_step_peak``; else zeros)."""
-        self.model = model or StewartModel(self.geometry, self.inertia)
+        self.model = model or shared_model(self.geometry, self.inertia)
         if self.model.geometry != self.geometry or self.model.inertia != self.inertia:
             raise ParameterError(
                 "model was built for another Geometry or Inertia than the simulator's: "
@@ -668,6 +668,8 @@ class Simulator:
 
     def _scipy_blocks(self, gains, n_blocks, out, cur) -> int:
         """The ``"scipy"`` integrator: solve_ivp (DOP853) block by block on the compiled RHS."""
+        from scipy.integrate import solve_ivp  # ~0.8 CPU-s to import: only on this path
+
         c = self.config
         scale = _state_scale(self.actuator)
         rows = 0
@@ -822,6 +824,8 @@ def simulate_reference(
     The same PID clock as the production simulator (current held over each PID period,
     integrated interval by interval), nothing else held.  Slow; returns the Recording.
     """
+    from scipy.integrate import solve_ivp
+
     cfg = dataclasses.replace(config or SimulatorConfig(), integrator="rk4")
     sim = Simulator(trajectory, actuator=actuator, config=cfg, **kwargs)
     g = gains or PAPER_GAINS
