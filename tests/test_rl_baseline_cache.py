@@ -100,3 +100,43 @@ def test_a_cache_entry_without_a_checksum_is_recomputed(tmp_path, monkeypatch, c
     expected, path = _entry(tmp_path, monkeypatch)
     path.write_text(json.dumps({"max_abs_error_m": expected.tolist(), "from_s": 5.0}))
     _recomputed(path, expected, capsys, "carries no checksum")
+
+
+def test_remembered_rollout_reads_back_the_same_numbers(tmp_path, monkeypatch):
+    """A comparison's rollout is computed once per digest: the second call reads the
+    file (no simulation) and gives the same arrays; other gains are another digest; a
+    damaged file is recomputed."""
+    from rl.rollout import ErrorTrace, remembered_rollout, rollout_digest
+
+    monkeypatch.setenv("STEWART_PIN_CACHE", str(tmp_path))
+    kwargs = {"case": 2, "duration_s": 6.0, "agent_start_s": 4.0, "record": True}
+    env = StewartPIDEnv(**kwargs)
+    digest = rollout_digest(kwargs, "fixed gains 8000")
+    assert digest == rollout_digest(kwargs, "fixed gains 8000")
+    assert digest != rollout_digest(kwargs, "fixed gains 9000")
+    assert digest != rollout_digest({**kwargs, "duration_s": 6.5}, "fixed gains 8000")
+    full = fixed_gains_rollout(env, 8000.0, 0.1, 0.1)
+    first = remembered_rollout(digest, lambda: fixed_gains_rollout(env, 8000.0, 0.1, 0.1))
+    assert isinstance(first.recording, ErrorTrace)
+    np.testing.assert_array_equal(first.max_abs_error_m(5.0), full.max_abs_error_m(5.0))
+
+    def no_rollout():
+        raise AssertionError("the remembered rollout should have been used")
+
+    again = remembered_rollout(digest, no_rollout)
+    for name in ("t_s", "error_m", "kp", "reward", "current_ma"):
+        np.testing.assert_array_equal(getattr(again, name), getattr(full, name))
+    np.testing.assert_array_equal(again.recording.error_m, full.recording.error_m)
+    np.testing.assert_array_equal(again.signed_max_error_m(5.0), full.signed_max_error_m(5.0))
+    for a, b in zip(again.signed_peaks_m(5.0), full.signed_peaks_m(5.0), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert set(again.reward_terms) == set(full.reward_terms)
+    assert (again.terminated, again.truncated, again.failure) == (
+        full.terminated,
+        full.truncated,
+        full.failure,
+    )
+    (path,) = tmp_path.glob(f"rollout-{digest}.npz")
+    path.write_bytes(b"damaged")
+    with pytest.raises(AssertionError, match="remembered"):
+        remembered_rollout(digest, no_rollout)
