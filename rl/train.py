@@ -1019,9 +1019,13 @@ class ValidationRollouts:
                 **kwargs,
             )
             self.envs = self.venv.envs
+        # on fresh envs of the same settings: remembered by digest (a plant the vector env
+        # has already touched, e.g. its first, would be rolled out again at every start)
         self.pid_max_abs_error_m = [
-            pid_baseline_max_abs_error_m(env, traj.motion_start_s)
-            for env, traj in zip(self.envs, trajectories, strict=True)
+            pid_baseline_max_abs_error_m(
+                StewartPIDEnv(**{**kwargs, "trajectory": traj}), traj.motion_start_s
+            )
+            for traj in trajectories
         ]
 
     def max_abs_error_m(

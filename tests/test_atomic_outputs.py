@@ -207,6 +207,7 @@ def test_every_command_checks_its_outputs_before_working(tmp_path, capsys, argv)
     assert err.startswith(f"stewart-pin {argv[0]}: ")
 
 
+@pytest.mark.slow
 def test_compare_reads_its_training_log_before_working(tmp_path, capsys):
     log = tmp_path / "progress.csv"
     log.write_text("not,a,log\n1,2,3\n")
@@ -288,6 +289,7 @@ def _faulty(at: str, action: str, argv: list[str], **kwargs):
     return subprocess.Popen(cmd, cwd=ROOT, env=_ENV, text=True, **kwargs)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("at", "sig"),
     [("metrics.json", "SIGKILL"), ("errors.png", "SIGKILL"), ("recording.npz", "SIGINT")],
@@ -315,6 +317,7 @@ def test_simulate_killed_inside_a_write_keeps_the_previous_run(previous_run, tmp
         assert _leftovers(tmp_path) == [".run.lock"]
 
 
+@pytest.mark.slow
 def test_two_concurrent_simulations_into_one_directory(tmp_path):
     out, go = tmp_path / "run", tmp_path / "go"
     argv = ["simulate", *SHORT, "--out", str(out)]

@@ -123,6 +123,7 @@ def test_batched_step_equals_the_scalar_batch(num_envs):
     _assert_same(_both_batches(venv))
 
 
+@pytest.mark.slow
 def test_batched_controllers_and_plants_differ_per_plant():
     """One batch of plants that differ in controller (PID, PID + feedforward, PID +
     feedforward + load), trajectory and actuator: the controllers sampled batch-wide equal

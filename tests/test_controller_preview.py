@@ -123,6 +123,7 @@ def test_preview_zero_is_the_feedforward_without_preview(model):
     assert rec.config["controller"]["preview_s"] == 0.0
 
 
+@pytest.mark.slow
 def test_auto_window_is_the_narrowest_that_keeps_the_reference_model_off_the_spool_stop(model):
     traj = paper_case(2, duration_s=5.3)
     times = np.arange(5301) * T
@@ -153,6 +154,7 @@ def test_auto_window_is_the_narrowest_that_keeps_the_reference_model_off_the_spo
     )
 
 
+@pytest.mark.slow
 def test_preview_targets(model):
     """Case 2 and case 1 under pid+ff+load+preview, every window (t >= 4 s includes the
     hold, where the pistons start early)."""

@@ -158,6 +158,7 @@ def _closed_chamber_cycle(removed_m3, volume_m3=1e-4, p0=0.1e6, params=P):
     return half.y[0, -1], full.y[0, -1], full.y.min()
 
 
+@pytest.mark.slow
 def test_cavitation_round_trip_returns_to_the_starting_pressure():
     # 100 cm³ closed chamber at 0.1 MPa: take 0.5 cm³ out and put it back (issue 8)
     low, final, lowest = _closed_chamber_cycle(0.5e-6)
@@ -189,6 +190,7 @@ def test_bulk_modulus_is_minus_v_over_dv_dp_and_the_oils_at_high_pressure():
     assert beta[0] < 0.01 * P.bulk_modulus_pa  # air-soft near vacuum
 
 
+@pytest.mark.slow
 def test_drained_chamber_stays_above_vacuum_and_relief_caps_the_pressure():
     # Drain a chamber hard: the expanding air holds it above absolute zero.
     def rate(t, p):

@@ -73,6 +73,7 @@ def policy_error(agent: DDPG, env: LinearTarget) -> float:
     return float(np.mean(errors))
 
 
+@pytest.mark.slow
 def test_ddpg_learns_known_affine_policy_within_1500_steps():
     torch.set_num_threads(1)
     env = LinearTarget()
@@ -311,6 +312,7 @@ def test_direct_fused_adam_is_bit_identical_to_torchs_step(monkeypatch):
     _same_learners(direct, resumed)
 
 
+@pytest.mark.slow
 def test_fused_adam_differs_by_rounding_only_and_learns_as_well():
     config = dataclasses.replace(SMALL, optimizer="adam")
     a = _filled_agent(dataclasses.replace(config, fused_optimizer=True))
@@ -379,6 +381,7 @@ def test_general_defaults_and_the_paper_by_name():
     assert (back.random_steps, back.fused_optimizer, back.noise.kind) == (0, False, "ou")
 
 
+@pytest.mark.slow
 def test_general_defaults_learn_the_known_policy():
     env = LinearTarget()
     agent = DDPG(
@@ -493,6 +496,7 @@ def test_a_deep_copy_of_a_learner_updates_its_own_targets():
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("config", [TD3, PER], ids=["td3", "per"])
 def test_learner_options_learn_the_known_policy(config):
     """TD3's options, and prioritised replay, each learn the known policy in 1500 steps."""

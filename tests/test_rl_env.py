@@ -58,6 +58,7 @@ def test_check_env_passes_with_no_warning():
         check_env(gym.make(TASK_IDS[1]).unwrapped, skip_render_check=True)
 
 
+@pytest.mark.slow
 def test_stable_baselines3_checker_and_training_on_gym_make():
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -234,6 +235,7 @@ def test_step_passes_each_cylinders_gains_and_errors_through():
 LOG_BOX = GainBox(ki=(0.1, 800.0), kd=(0.1, 400.0), scale="log")
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.floats(-1.0, 1.0), min_size=18, max_size=18))
 def test_log_box_maps_equal_action_steps_to_equal_gain_ratios(values):
@@ -380,6 +382,7 @@ def test_bad_arguments_name_the_value():
         GainBox(kp=(11000.0, 5000.0))
 
 
+@pytest.mark.slow
 def test_the_agent_schedules_the_pid_around_a_feedforward():
     ff = StewartPIDEnv(case=2, duration_s=5.6, agent_start_s=5.0, controller="pid+ff+load")
     plain = StewartPIDEnv(case=2, duration_s=5.6, agent_start_s=5.0)

@@ -115,6 +115,7 @@ class PrivilegedTarget(LinearTarget):
         return self._obs(), r, te, tr, info
 
 
+@pytest.mark.slow
 def test_actor_inputs_hides_the_tail_from_the_policy_and_still_learns(tmp_path):
     env = PrivilegedTarget()
     cfg = dataclasses.replace(SMALL, actor_inputs=2)

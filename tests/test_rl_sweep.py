@@ -376,6 +376,7 @@ plants = ["friction x2"]
 """
 
 
+@pytest.mark.slow
 def test_an_edited_spec_reruns_only_the_runs_it_changes(tmp_path):
     import tomllib
 

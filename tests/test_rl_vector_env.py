@@ -236,6 +236,7 @@ def _assert_infos_equal(vinfo, sinfos):
         assert vinfo["_failure"][j] == ("failure" in sinfo)
 
 
+@pytest.mark.slow
 def test_infos_equal_single_envs_with_mixed_controllers():
     """Plants under different controllers (PID with feedforward, with load feedforward,
     plain PID on a narrow stroke that terminates) in one batch: every info array (reward

@@ -438,3 +438,33 @@ def test_live_runs_any_controller_and_checks_its_model_first(capsys, tmp_path):
     assert "rated_flow_m3s = -1" in _error_line(capsys)
     assert view_main(["--controller", "pid+ff", "--export", str(tmp_path / "x.html")]) == 2
     assert "--controller and --controller-params are for --live" in _error_line(capsys)
+
+
+class _ShownFrames:
+    """A scene that keeps what the live loop asks it to show (no server)."""
+
+    def __init__(self, stewart):
+        self.stewart = stewart
+        self.frames: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def set_legend(self, scale) -> None:
+        pass
+
+    def show(self, pose, reference_pose=None, leg_rgb=None) -> None:
+        self.frames.append((np.array(pose, dtype=float), np.array(reference_pose, dtype=float)))
+
+
+def test_live_view_behind_real_time_still_shows_every_step_and_the_last_state(stewart):
+    """Far behind real time (asked for 1e6×) the loop never sleeps and never skips a
+    frame: one frame per agent step after the initial one, the last at the final
+    simulated pose and reference (what a browser draws once it has caught up)."""
+    from viz.live import run_live
+
+    scene = _ShownFrames(stewart)
+    summary = run_live(scene, case=2, speed=1e6, max_steps=12, progress=False)
+    assert summary.real_time_factor < 1e6
+    assert summary.steps == 12 and len(scene.frames) == 13
+    pose, reference = scene.frames[-1]
+    np.testing.assert_array_equal(pose, summary.final_pose)
+    np.testing.assert_array_equal(reference, summary.final_reference_pose)
+    assert np.max(np.abs(scene.frames[-2][0] - pose)) > 0  # it moved in the last step

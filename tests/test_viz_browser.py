@@ -74,7 +74,16 @@ def _platform_pixels(page: MeshcatPage, scene: StewartScene) -> int:
     return int(np.count_nonzero(np.abs(with_platform - without).sum(axis=2) > 30))
 
 
-def _wait_positions(page: MeshcatPage, paths, expected, timeout_s=10.0, ordered=True) -> float:
+BROWSER_CATCH_UP_S = 180.0
+"""Longest wait for the browser to draw what was sent, s: the waits end as soon as it has
+(well under a second on a quiet machine); on a loaded one the page works through every
+queued frame of a live run in order and may take tens of seconds (a 10 s limit once
+failed at load 7-10 with the final frame sent but not yet drawn)."""
+
+
+def _wait_positions(
+    page: MeshcatPage, paths, expected, timeout_s=BROWSER_CATCH_UP_S, ordered=True
+) -> float:
     """Largest gap between drawn and expected positions, once the browser caught up.
 
     ``ordered=False``: each drawn point is matched to its nearest expected point (for
@@ -232,6 +241,7 @@ def test_replay_served_to_a_browser_that_connects_late(browser, stewart, recordi
         _check_replay(page, scene, run, 1.0)
 
 
+@pytest.mark.slow
 def test_live_simulation_is_followed_by_the_browser(browser, stewart):
     """The simulator steps, the viewer follows: after the run the browser draws the leg
     tips at the simulated pose and the ghost at the reference pose."""
