@@ -533,7 +533,13 @@ def start_transient(
 
     box = env.gain_box
     start = env.trajectory.motion_start_s
-    period = float(env.simulator.config.pid_period_s) if env.simulator else 0.02
+    # the env's own clock, whether or not it has simulated yet (all corners remembered)
+    config = env.simulator.config if env.simulator else env.simulator_kwargs.get("config")
+    if config is None:
+        from stewart_pin.simulator import SimulatorConfig
+
+        config = SimulatorConfig()
+    period = float(config.pid_period_s)
     at = start + period
     values, peaks = [], []
     for kp in box.kp:

@@ -140,3 +140,20 @@ def test_remembered_rollout_reads_back_the_same_numbers(tmp_path, monkeypatch):
     path.write_bytes(b"damaged")
     with pytest.raises(AssertionError, match="remembered"):
         remembered_rollout(digest, no_rollout)
+
+
+def test_the_start_transient_read_back_equals_the_one_computed(tmp_path, monkeypatch):
+    """compare's box-corner runs, remembered: a second comparison on a fresh env (which
+    then never simulates) reports the same transient, on the same PID clock."""
+    from rl.compare import start_transient
+
+    monkeypatch.setenv("STEWART_PIN_CACHE", str(tmp_path))
+    kwargs = {"case": 2, "duration_s": 6.0, "agent_start_s": 4.0}
+    pid = np.full(6, 1e-3)
+    first = start_transient(StewartPIDEnv(**kwargs, record=True), pid, kwargs)
+    assert len(list(tmp_path.glob("rollout-*.npz"))) == 8
+    fresh = StewartPIDEnv(**kwargs, record=True)
+    again = start_transient(fresh, pid, kwargs)
+    assert fresh.simulator is None  # every corner read back
+    assert again == first
+    assert first["pid_period_s"] == 0.001
