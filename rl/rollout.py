@@ -8,6 +8,7 @@ import json
 import os
 import pickle
 import sys
+import warnings
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -372,7 +373,19 @@ def rollout_digest(env_kwargs: dict[str, Any], what: str, policy: Path | None = 
     return h.hexdigest()[:32]
 
 
-def _save_rollout(path: Path, ro: Rollout) -> None:
+def _arrays_checksum(digest: str, arrays: dict[str, np.ndarray], meta: dict[str, Any]) -> str:
+    """SHA-256 of a remembered rollout's inputs digest, its arrays (names, dtypes, shapes
+    and bytes, in name order) and its flags: what :func:`_load_rollout` verifies."""
+    h = hashlib.sha256(digest.encode())
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(f"{name}|{a.dtype.str}|{a.shape}".encode())
+        h.update(a.tobytes())
+    h.update(json.dumps(meta, sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _save_rollout(path: Path, ro: Rollout, digest: str) -> None:
     import io
 
     from stewart_pin.outputs import atomic_write_bytes
@@ -380,7 +393,12 @@ def _save_rollout(path: Path, ro: Rollout) -> None:
     arrays = {f"ro/{k}": getattr(ro, k) for k in _ROLLOUT_FIELDS}
     arrays.update({f"term/{k}": v for k, v in ro.reward_terms.items()})
     arrays["trace/t_s"], arrays["trace/error_m"] = ro.recording.t_s, ro.recording.error_m
-    meta = {"terminated": ro.terminated, "truncated": ro.truncated, "failure": ro.failure}
+    meta: dict[str, Any] = {
+        "terminated": ro.terminated,
+        "truncated": ro.truncated,
+        "failure": ro.failure,
+    }
+    meta = {**meta, "inputs_sha256": digest, "sha256": _arrays_checksum(digest, arrays, meta)}
     arrays["meta"] = np.frombuffer(json.dumps(meta).encode(), np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)
@@ -391,11 +409,23 @@ def _save_rollout(path: Path, ro: Rollout) -> None:
         old.unlink(missing_ok=True)
 
 
-def _load_rollout(path: Path) -> Rollout | None:
-    """The remembered rollout, or None where the file is missing, damaged or incomplete."""
+def _load_rollout(path: Path, digest: str) -> Rollout | None:
+    """The remembered rollout, or None where the file is missing, damaged, incomplete,
+    made from other inputs than ``digest`` or fails its checksum (an edited file)."""
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(bytes(z["meta"]).decode())
+            flags = {k: meta[k] for k in ("terminated", "truncated", "failure")}
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+            if meta.get("inputs_sha256") != digest or meta.get("sha256") != _arrays_checksum(
+                digest, arrays, flags
+            ):
+                warnings.warn(
+                    f"remembered rollout {path} fails its checksum or was made from other "
+                    "inputs; recomputing it",
+                    stacklevel=3,
+                )
+                return None
             ro = Rollout(
                 **{k: z[f"ro/{k}"] for k in _ROLLOUT_FIELDS},
                 reward_terms={k[5:]: z[k] for k in z.files if k.startswith("term/")},
@@ -425,7 +455,7 @@ def remembered_rollout(digest: str, run: Callable[[], Rollout]) -> Rollout:
     cache = baseline_cache_dir()
     path = None if cache is None else cache / f"rollout-{digest}.npz"
     if path is not None and path.exists():
-        found = _load_rollout(path)
+        found = _load_rollout(path, digest)
         if found is not None:
             return found
     ro = run()
@@ -434,7 +464,7 @@ def remembered_rollout(digest: str, run: Callable[[], Rollout]) -> Rollout:
     ro.recording = ErrorTrace.of(ro.recording)
     if path is not None:
         try:
-            _save_rollout(path, ro)
+            _save_rollout(path, ro, digest)
         except OSError:  # a read-only cache: the value is still right, only not remembered
             pass
     return ro

@@ -137,6 +137,20 @@ def test_remembered_rollout_reads_back_the_same_numbers(tmp_path, monkeypatch):
         full.failure,
     )
     (path,) = tmp_path.glob(f"rollout-{digest}.npz")
+    # the file under another rollout's digest (made from other inputs) is not used
+    other = rollout_digest(kwargs, "fixed gains 9000")
+    (tmp_path / f"rollout-{other}.npz").write_bytes(path.read_bytes())
+    with pytest.warns(UserWarning, match="other inputs"):
+        with pytest.raises(AssertionError, match="remembered"):
+            remembered_rollout(other, no_rollout)
+    # a well-formed file whose errors were edited (x10) is not used: it fails its checksum
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["trace/error_m"] = arrays["trace/error_m"] * 10
+    np.savez(path, **arrays)
+    with pytest.warns(UserWarning, match="fails its checksum"):
+        with pytest.raises(AssertionError, match="remembered"):
+            remembered_rollout(digest, no_rollout)
     path.write_bytes(b"damaged")
     with pytest.raises(AssertionError, match="remembered"):
         remembered_rollout(digest, no_rollout)
