@@ -27,9 +27,9 @@ PID_RETURNS = {
 recomputes them from the plant)."""
 
 SOLVED_RETURNS = {
-    ENV_ID: 47033.0789,
-    TASK_IDS[1]: 38260.7636,
-    TASK_IDS[2]: 30024.6775,
+    ENV_ID: 47029.9687,
+    TASK_IDS[1]: 38260.3467,
+    TASK_IDS[2]: 30028.2566,
 }
 """Each registered task's ``spec.reward_threshold``, the return of a solved task: the
 largest return of the paper's PID's and the best fixed gains' episodes brought to the
