@@ -440,7 +440,67 @@ class ActuatorParams:
 _N_PACKED = 33
 
 
-@njit(cache=True)
+# ---------------------------------------------------------------- the laws (one cylinder, scalars)
+# Every law below is written once, as a scalar, branch-free function (selects, no early
+# returns) that numba inlines into its caller: the single plant's right-hand side, the
+# many-plant (SIMD) right-hand side of stewart_pin.batch_kernels, the controllers' models
+# and the array wrappers further down all run these same lines.  A law reads parameter
+# ``P_X`` of its plant at ``pk[o + s * P_X]``: one plant's :meth:`ActuatorParams.packed`
+# array is ``o = 0, s = 1`` (the defaults); the batch's plant-minor rows are ``o`` = the
+# plant's first row, ``s`` = the plants per row.  ``simd=True`` (the batch) takes the
+# exponential as :func:`vexp`, a polynomial the compiler vectorises, and isothermal air
+# (``air_polytropic_index = 1``, which the batch requires); ``simd=False`` libm's ``exp``
+# and any polytropic index.
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def vexp(x):
+    """exp(x) without a call (so that a loop over plants vectorises): ``x = k ln 2 + r``
+    (Cody–Waite, |r| ≤ ln 2 / 2), a degree-13 Taylor polynomial for exp(r) (truncation
+    < 1e-17 relative) and 2^k by the binary digits of k (exact).  Within 2 ulp of libm's
+    exp for x in [−708, 709], clamped outside."""
+    x = min(max(x, -708.0), 709.0)
+    k = math.floor(x * 1.4426950408889634 + 0.5)
+    r = (x - k * 0.6931471803691238) - k * 1.9082149292705877e-10
+    p = 1.6059043836821613e-10
+    for c in _EXP_TAYLOR:  # a tuple of constants: unrolled by the compiler
+        p = p * r + c
+    a = abs(k)
+    two = 2.0 if k >= 0.0 else 0.5
+    s = 1.0
+    for _ in range(10):  # the binary digits of |k| <= 1023, low first (unrolled)
+        half = math.floor(a * 0.5)
+        s = s * two if a - 2.0 * half > 0.5 else s
+        two *= two
+        a = half
+    return p * s
+
+
+_EXP_TAYLOR = (
+    2.08767569878681e-09,
+    2.505210838544172e-08,
+    2.755731922398589e-07,
+    2.7557319223985893e-06,
+    2.48015873015873e-05,
+    0.0001984126984126984,
+    0.001388888888888889,
+    0.008333333333333333,
+    0.041666666666666664,
+    0.16666666666666666,
+    0.5,
+    1.0,
+    1.0,
+)
+"""1/12! … 1/0!: the Horner coefficients of :func:`vexp` after its leading 1/13!."""
+
+
+@njit(cache=True, inline="always")
+def _exp(x, simd):
+    """exp(x): :func:`vexp` in the vectorised batch, libm's otherwise."""
+    return vexp(x) if simd else math.exp(x)
+
+
+@njit(cache=True, inline="always")
 def _signed_sqrt(dp, p_lam):
     """√|Δp| sign(Δp), smoothed to a linear law for |Δp| ≲ p_lam.
 
@@ -449,44 +509,44 @@ def _signed_sqrt(dp, p_lam):
     return dp / math.sqrt(math.sqrt(dp * dp + p_lam * p_lam))
 
 
-# ---------------------------------------------------------------- scalar kernels (one cylinder)
 @njit(cache=True, inline="always")
-def valve_flow_1(x, pa, pb, ps, pk):
+def valve_flow_1(x, pa, pb, ps, pk, o=0, s=1):
     """(Q_A, Q_B, Q_P) of one valve at supply pressure ``ps``, m³/s.
 
     Q_A, Q_B flow into chambers A and B; Q_P is the flow the valve takes from its supply
     port (the metering flow P → A or P → B plus the null leakage of both P edges).  The
     opening is the spool position, bounded by the spool stroke.
     """
-    kv = pk[P_KV]
-    lam = pk[P_PLAM]
-    g = pk[P_GLEAK]
-    pt = pk[P_TANK]
-    stop = pk[P_XSTOP]
+    kv = pk[o + s * P_KV]
+    lam = pk[o + s * P_PLAM]
+    g = pk[o + s * P_GLEAK]
+    pt = pk[o + s * P_TANK]
+    stop = pk[o + s * P_XSTOP]
     x = min(max(x, -stop), stop)
+    opens_a = x >= 0.0  # P → A and B → T meter; else A → T and P → B
+    edge_1 = kv * x * _signed_sqrt(ps - pa if opens_a else pa - pt, lam)
+    edge_2 = kv * x * _signed_sqrt(pb - pt if opens_a else ps - pb, lam)
     # laminar leakage of the four edges: P → A, A → T, P → B, B → T
     p_a = g * (ps - pa)
     a_t = g * (pa - pt)
     p_b = g * (ps - pb)
     b_t = g * (pb - pt)
-    if x >= 0.0:
-        p_a += kv * x * _signed_sqrt(ps - pa, lam)
-        b_t += kv * x * _signed_sqrt(pb - pt, lam)
-    else:
-        a_t -= kv * x * _signed_sqrt(pa - pt, lam)
-        p_b -= kv * x * _signed_sqrt(ps - pb, lam)
+    p_a = p_a + edge_1 if opens_a else p_a
+    b_t = b_t + edge_2 if opens_a else b_t
+    a_t = a_t if opens_a else a_t - edge_1
+    p_b = p_b if opens_a else p_b - edge_2
     return p_a - a_t, p_b - b_t, p_a + p_b
 
 
 @njit(cache=True, inline="always")
-def spool_acceleration_1(x, xd, current_ma, pk):
+def spool_acceleration_1(x, xd, current_ma, pk, o=0, s=1):
     """ẍ of one free normalised spool for the coil current (mA), 1/s² (stop not applied)."""
-    w = pk[P_WV]
-    return w * w * (current_ma / pk[P_IRATED] - x) - 2.0 * pk[P_ZV] * w * xd
+    w = pk[o + s * P_WV]
+    return w * w * (current_ma / pk[o + s * P_IRATED] - x) - 2.0 * pk[o + s * P_ZV] * w * xd
 
 
 @njit(cache=True, inline="always")
-def spool_rates_1(x, xd, current_ma, pk):
+def spool_rates_1(x, xd, current_ma, pk, o=0, s=1):
     """(ẋ, ẍ) of one spool with its mechanical stops at ± ``spool_stroke``.
 
     On a stop the spool can only leave it: motion and acceleration into the stop are
@@ -494,43 +554,57 @@ def spool_rates_1(x, xd, current_ma, pk):
     the spool's own rate 4 ω_v.  The integrator also projects the state onto the stroke
     after every step (:func:`spool_stop_1`): an inelastic stop.
     """
-    acc = spool_acceleration_1(x, xd, current_ma, pk)
-    stop = pk[P_XSTOP]
-    if x >= stop:
-        return min(xd, 0.0), min(acc, 0.0) - 4.0 * pk[P_WV] * max(xd, 0.0)
-    if x <= -stop:
-        return max(xd, 0.0), max(acc, 0.0) - 4.0 * pk[P_WV] * min(xd, 0.0)
-    return xd, acc
+    acc = spool_acceleration_1(x, xd, current_ma, pk, o, s)
+    stop = pk[o + s * P_XSTOP]
+    w = pk[o + s * P_WV]
+    at_hi, at_lo = x >= stop, x <= -stop
+    rate = min(xd, 0.0) if at_hi else (max(xd, 0.0) if at_lo else xd)
+    acc = (
+        min(acc, 0.0) - 4.0 * w * max(xd, 0.0)
+        if at_hi
+        else (max(acc, 0.0) - 4.0 * w * min(xd, 0.0) if at_lo else acc)
+    )
+    return rate, acc
 
 
 @njit(cache=True, inline="always")
-def spool_stop_1(x, xd, pk):
+def spool_stop_1(x, xd, pk, o=0, s=1):
     """(x, ẋ) projected onto the stroke: on or past a stop, at the stop with no velocity into it."""
-    stop = pk[P_XSTOP]
-    if x >= stop:
-        return stop, min(xd, 0.0)
-    if x <= -stop:
-        return -stop, max(xd, 0.0)
-    return x, xd
+    stop = pk[o + s * P_XSTOP]
+    at_hi, at_lo = x >= stop, x <= -stop
+    return (
+        stop if at_hi else (-stop if at_lo else x),
+        min(xd, 0.0) if at_hi else (max(xd, 0.0) if at_lo else xd),
+    )
 
 
 @njit(cache=True, inline="always")
-def _absolute(p):
-    """Absolute pressure (Pa) of gauge pressure ``p``, kept above 1 Pa (the gas law's pole)."""
-    return max(p + ATMOSPHERE_PA, 1.0)
+def _mixture(p, pk, o, s, simd):
+    """(v, −dv/dp) of the oil–air mixture at gauge pressure ``p`` (Pa): its volume per
+    unit volume of its oil at atmospheric pressure and that volume's compliance (1/Pa).
+
+    ``v = exp(−(p_abs − p_atm)/β) + x(p) (p_atm / p_abs)^(1/n)`` with the free air
+    ``x(p) = α_e + α_r max(0, 1 − p_abs/p_atm)`` (Merritt 1967, §2.3; released air by
+    Henry's law in equilibrium, Gholizadeh et al. 2011); the absolute pressure is kept
+    above 1 Pa (the gas law's pole).  Three divisions: the right-hand side evaluates it
+    twelve times."""
+    pa = max(p + ATMOSPHERE_PA, 1.0)
+    inv_pa = 1.0 / pa
+    inv_beta = 1.0 / pk[o + s * P_BETA]
+    n = pk[o + s * P_NPOLY]
+    ratio = ATMOSPHERE_PA * inv_pa
+    ratio = ratio if simd or n == 1.0 else ratio ** (1.0 / n)  # isothermal: no power
+    liquid = _exp(-(pa - ATMOSPHERE_PA) * inv_beta, simd)
+    air_r = pk[o + s * P_AIR_R]
+    low = pa < ATMOSPHERE_PA  # below atmospheric pressure air comes out of solution
+    free = pk[o + s * P_AIR_E] + (air_r * (1.0 - pa * (1.0 / ATMOSPHERE_PA)) if low else 0.0)
+    release = air_r * (1.0 / ATMOSPHERE_PA) * ratio if low else 0.0
+    gas = free * ratio
+    return liquid + gas, liquid * inv_beta + gas * inv_pa / n + release
 
 
 @njit(cache=True, inline="always")
-def _air_ratio(pa, pk):
-    """(p_atm / p_abs)^(1/n): the free air's volume relative to atmospheric pressure."""
-    n = pk[P_NPOLY]
-    if n == 1.0:
-        return ATMOSPHERE_PA / pa  # isothermal: no power
-    return (ATMOSPHERE_PA / pa) ** (1.0 / n)
-
-
-@njit(cache=True, inline="always")
-def specific_volume(p, pk):
+def specific_volume(p, pk, o=0, s=1):
     """v(p): volume of the oil–air mixture per unit volume of its oil at atmospheric pressure.
 
     ``v = exp(−(p_abs − p_atm)/β) + x(p) (p_atm / p_abs)^(1/n)`` with the free air
@@ -538,13 +612,11 @@ def specific_volume(p, pk):
     Henry's law in equilibrium, Gholizadeh et al. 2011).  A chamber of volume V holds
     oil of atmospheric volume ``V / v(p)``: what mass conservation is stated in.
     """
-    pa = _absolute(p)
-    free = pk[P_AIR_E] + pk[P_AIR_R] * max(0.0, 1.0 - pa / ATMOSPHERE_PA)
-    return math.exp(-(pa - ATMOSPHERE_PA) / pk[P_BETA]) + free * _air_ratio(pa, pk)
+    return _mixture(p, pk, o, s, False)[0]
 
 
 @njit(cache=True, inline="always")
-def effective_bulk_modulus(p, pk):
+def effective_bulk_modulus(p, pk, o=0, s=1):
     """β_e(p) = −v / (dv/dp) of the oil–air mixture at gauge pressure ``p`` (Pa).
 
     A function of the pressure alone (no hysteresis), so ``ṗ = β_e(p) / V · (Q − V̇)``
@@ -552,144 +624,143 @@ def effective_bulk_modulus(p, pk):
     equals the oil's ``β`` at high pressure and falls towards ``n p_abs`` as the free
     air expands near vacuum, which holds a drained chamber above absolute zero.
     """
-    pa = _absolute(p)
-    ratio = _air_ratio(pa, pk)
-    liquid = math.exp(-(pa - ATMOSPHERE_PA) / pk[P_BETA])
-    free = pk[P_AIR_E]
-    release = 0.0
-    if pa < ATMOSPHERE_PA:
-        free += pk[P_AIR_R] * (1.0 - pa / ATMOSPHERE_PA)
-        release = pk[P_AIR_R] / ATMOSPHERE_PA * ratio
-    gas = free * ratio
-    return (liquid + gas) / (liquid / pk[P_BETA] + gas / (pk[P_NPOLY] * pa) + release)
+    v, compliance = _mixture(p, pk, o, s, False)
+    return v / compliance
 
 
 @njit(cache=True, inline="always")
-def chamber_pressure_rate(p, volume, net_flow, pk):
+def chamber_pressure_rate(p, volume, net_flow, pk, o=0, s=1, simd=False):
     """ṗ = β_e(p) / V · Q_net (Pa/s) of a chamber of ``volume`` (m³) at gauge pressure ``p``.
 
-    :func:`effective_bulk_modulus` over the volume times the flow, with three divisions
-    instead of seven (the same value to a few ulp; the right-hand side evaluates it
-    twelve times)."""
-    pa = _absolute(p)
-    inv_pa = 1.0 / pa
-    inv_beta = 1.0 / pk[P_BETA]
-    n = pk[P_NPOLY]
-    ratio = ATMOSPHERE_PA * inv_pa if n == 1.0 else (ATMOSPHERE_PA * inv_pa) ** (1.0 / n)
-    liquid = math.exp(-(pa - ATMOSPHERE_PA) * inv_beta)
-    free = pk[P_AIR_E]
-    release = 0.0
-    if pa < ATMOSPHERE_PA:
-        free += pk[P_AIR_R] * (1.0 - pa * (1.0 / ATMOSPHERE_PA))
-        release = pk[P_AIR_R] * (1.0 / ATMOSPHERE_PA) * ratio
-    gas = free * ratio
-    compliance = liquid * inv_beta + gas * inv_pa / n + release
-    return (liquid + gas) * net_flow / (compliance * volume)
+    :func:`effective_bulk_modulus` over the volume times the flow, with one division more
+    than the mixture's law (:func:`_mixture`)."""
+    v, compliance = _mixture(p, pk, o, s, simd)
+    return v * net_flow / (compliance * volume)
 
 
 @njit(cache=True, inline="always")
-def relief_flow(p, pk):
+def relief_flow(p, pk, o=0, s=1):
     """Flow out of a chamber through its relief valve (m³/s, ≥ 0)."""
-    over = p - pk[P_PRELIEF]
-    return pk[P_KRELIEF] * over if over > 0.0 else 0.0
+    over = p - pk[o + s * P_PRELIEF]
+    return pk[o + s * P_KRELIEF] * over if over > 0.0 else 0.0
 
 
 @njit(cache=True, inline="always")
-def chamber_volumes_1(y, pk):
+def chamber_volumes_1(y, pk, o=0, s=1):
     """(V_A, V_B) in m³ at piston displacement ``y`` (m); never below the dead volumes."""
-    stroke = pk[P_STROKE]
+    stroke = pk[o + s * P_STROKE]
     y_in = min(max(y, 0.0), stroke)
-    return pk[P_V0A] + pk[P_AREA_A] * y_in, pk[P_V0B] + pk[P_AREA_B] * (stroke - y_in)
-
-
-@njit(cache=True, inline="always")
-def damping_flow_1(pa, pb, pd, pk):
-    """(Q_d, ṗ_d): flow A → B through the damping network (m³/s) and its state's rate (Pa/s)."""
-    diff = pa - pb - pd
-    return pk[P_CD] * diff, diff / pk[P_TAUD]
-
-
-@njit(cache=True, inline="always")
-def port_flows_1(pa, pb, qa, qb, qd, pk):
-    """(Q_net,A, Q_net,B): flow into each chamber through everything but the piston, m³/s.
-
-    Valve flows, seal leakage (internal A → B and external), damping network, relief.
-    """
-    leak = pk[P_CI] * (pa - pb) + qd
     return (
-        qa - leak - pk[P_CE] * pa - relief_flow(pa, pk),
-        qb + leak - pk[P_CE] * pb - relief_flow(pb, pk),
+        pk[o + s * P_V0A] + pk[o + s * P_AREA_A] * y_in,
+        pk[o + s * P_V0B] + pk[o + s * P_AREA_B] * (stroke - y_in),
     )
 
 
 @njit(cache=True, inline="always")
-def pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk):
+def damping_flow_1(pa, pb, pd, pk, o=0, s=1):
+    """(Q_d, ṗ_d): flow A → B through the damping network (m³/s) and its state's rate (Pa/s)."""
+    diff = pa - pb - pd
+    return pk[o + s * P_CD] * diff, diff / pk[o + s * P_TAUD]
+
+
+@njit(cache=True, inline="always")
+def port_flows_1(pa, pb, qa, qb, qd, pk, o=0, s=1):
+    """(Q_net,A, Q_net,B): flow into each chamber through everything but the piston, m³/s.
+
+    Valve flows, seal leakage (internal A → B and external), damping network, relief.
+    """
+    leak = pk[o + s * P_CI] * (pa - pb) + qd
+    ce = pk[o + s * P_CE]
+    return (
+        qa - leak - ce * pa - relief_flow(pa, pk, o, s),
+        qb + leak - ce * pb - relief_flow(pb, pk, o, s),
+    )
+
+
+@njit(cache=True, inline="always")
+def pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk, o=0, s=1, simd=False):
     """(ṗ_A, ṗ_B) in Pa/s of one cylinder: ``β_e(p)/V · (Q_net − V̇)`` for each chamber.
 
     ``V̇ = ±A v`` while the piston is inside its stroke; on an end stop the chamber
     volume is held (the stop takes the motion), consistent with :func:`chamber_volumes_1`.
     """
-    va, vb = chamber_volumes_1(y, pk)
-    net_a, net_b = port_flows_1(pa, pb, qa, qb, qd, pk)
-    if 0.0 <= y <= pk[P_STROKE]:
-        net_a -= pk[P_AREA_A] * v
-        net_b += pk[P_AREA_B] * v
-    return chamber_pressure_rate(pa, va, net_a, pk), chamber_pressure_rate(pb, vb, net_b, pk)
+    va, vb = chamber_volumes_1(y, pk, o, s)
+    net_a, net_b = port_flows_1(pa, pb, qa, qb, qd, pk, o, s)
+    inside = 0.0 <= y <= pk[o + s * P_STROKE]
+    net_a = net_a - pk[o + s * P_AREA_A] * v if inside else net_a
+    net_b = net_b + pk[o + s * P_AREA_B] * v if inside else net_b
+    return (
+        chamber_pressure_rate(pa, va, net_a, pk, o, s, simd),
+        chamber_pressure_rate(pb, vb, net_b, pk, o, s, simd),
+    )
 
 
 @njit(cache=True, inline="always")
-def end_stop_force_1(y, v, pk):
+def end_stop_force_1(y, v, pk, o=0, s=1):
     """Force of the end stops on one piston (N, + extends); zero inside [0, stroke]."""
-    if y < 0.0:
-        return -pk[P_KSTOP] * y - pk[P_CSTOP] * min(v, 0.0)
-    if y > pk[P_STROKE]:
-        return -pk[P_KSTOP] * (y - pk[P_STROKE]) - pk[P_CSTOP] * max(v, 0.0)
-    return 0.0
+    k, c, stroke = pk[o + s * P_KSTOP], pk[o + s * P_CSTOP], pk[o + s * P_STROKE]
+    below = -k * y - c * min(v, 0.0)
+    above = -k * (y - stroke) - c * max(v, 0.0)
+    return below if y < 0.0 else (above if y > stroke else 0.0)
 
 
 @njit(cache=True, inline="always")
-def fast_tanh(x):
+def fast_tanh(x, simd=False):
     """tanh(x) to a few ulp from one ``exp`` (libm's tanh goes through ``expm1``, ~4× the
     cost of ``exp``, and was a tenth of the right-hand side): a Taylor series below
     |x| = 1/64 (truncation < 1e-17 relative), ``(1 − e)/(1 + e)``, ``e = exp(−2|x|)``,
     above (rounding < 1e-14 relative at |x| = 1/64, falling as |x| grows)."""
     a = abs(x)
-    if a < 0.015625:
-        a2 = a * a
-        t = a * (1.0 + a2 * (-1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * (-17.0 / 315.0))))
-    else:
-        e = math.exp(-2.0 * a)
-        t = (1.0 - e) / (1.0 + e)
+    a2 = a * a
+    taylor = a * (1.0 + a2 * (-1.0 / 3.0 + a2 * (2.0 / 15.0 + a2 * (-17.0 / 315.0))))
+    e = _exp(-2.0 * a, simd)
+    t = taylor if a < 0.015625 else (1.0 - e) / (1.0 + e)
     return t if x >= 0.0 else -t
 
 
 @njit(cache=True, inline="always")
-def friction_force_1(v, pk):
+def friction_force_1(v, pk, o=0, s=1, simd=False):
     """Seal friction of one piston opposing its velocity (N, same sign as ``v``)."""
-    return pk[P_CV] * v + pk[P_FC] * fast_tanh(v / pk[P_VC])
+    return pk[o + s * P_CV] * v + pk[o + s * P_FC] * fast_tanh(v / pk[o + s * P_VC], simd)
 
 
 @njit(cache=True, inline="always")
-def actuator_force_1(y, v, pa, pb, pk):
+def actuator_force_1(y, v, pa, pb, pk, o=0, s=1, simd=False):
     """Net force of one cylinder on its leg (N, + pushes the platform away from the base)."""
     return (
-        pa * pk[P_AREA_A] - pb * pk[P_AREA_B] - friction_force_1(v, pk) + end_stop_force_1(y, v, pk)
+        pa * pk[o + s * P_AREA_A]
+        - pb * pk[o + s * P_AREA_B]
+        - friction_force_1(v, pk, o, s, simd)
+        + end_stop_force_1(y, v, pk, o, s)
     )
 
 
-@njit(cache=True)
-def supply_pressure_rate(p_s, draw, pk):
+@njit(cache=True, inline="always")
+def supply_pressure_rate(p_s, draw, pk, o=0, s=1):
     """ṗ_S (Pa/s) of the supply: pump flow minus the valves' draw, over the accumulator.
 
     ``draw`` is the total flow the six valves take from the supply (m³/s, their Q_P).  The
     pressure-compensated pump delivers ``Q_pump · clip((p_set − p_S) / Δp_reg, 0, 1)``;
     above the relief setting the supply relief opens.  Zero with an ideal supply.
     """
-    if pk[P_IDEAL] > 0.5:
-        return 0.0
-    frac = (pk[P_SUPPLY] - p_s) / pk[P_DPREG]
+    frac = (pk[o + s * P_SUPPLY] - p_s) / pk[o + s * P_DPREG]
     frac = min(max(frac, 0.0), 1.0)
-    return (pk[P_QPUMP] * frac - draw - relief_flow(p_s, pk)) / pk[P_CSUP]
+    rate = (pk[o + s * P_QPUMP] * frac - draw - relief_flow(p_s, pk, o, s)) / pk[o + s * P_CSUP]
+    return 0.0 if pk[o + s * P_IDEAL] > 0.5 else rate
+
+
+@njit(cache=True, inline="always")
+def cylinder_rates(y, v, spool, spool_rate, pa, pb, pd, ps, current_ma, pk, o=0, s=1, simd=False):
+    """One cylinder and its valve, composed from the laws above: (F (N), Q_P (m³/s), ẋ, ẍ,
+    ṗ_A, ṗ_B, ṗ_d) at piston displacement ``y`` (m) and velocity ``v`` (m/s), spool
+    ``spool`` and its rate, chamber pressures ``pa, pb``, damping state ``pd``, supply
+    ``ps`` (Pa) and coil current ``current_ma``: what the right-hand side needs of it."""
+    force = actuator_force_1(y, v, pa, pb, pk, o, s, simd)
+    qa, qb, qp = valve_flow_1(spool, pa, pb, ps, pk, o, s)
+    qd, dpd = damping_flow_1(pa, pb, pd, pk, o, s)
+    dpa, dpb = pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk, o, s, simd)
+    dx, dxd = spool_rates_1(spool, spool_rate, current_ma, pk, o, s)
+    return force, qp, dx, dxd, dpa, dpb, dpd
 
 
 # ---------------------------------------------------------------- array wrappers (six cylinders)

@@ -44,7 +44,16 @@ from numba import njit
 
 from stewart_pin.params import Geometry, Inertia
 
-__all__ = ["packed_legs", "leg_dynamics_into", "leg_dynamics", "N_LEG_PARAMS"]
+__all__ = [
+    "packed_legs",
+    "leg_dynamics_into",
+    "leg_dynamics",
+    "N_LEG_PARAMS",
+    "rotation_entries",
+    "rotation_entries_trig",
+    "leg_vector",
+    "leg_jacobian_row",
+]
 
 GRAVITY = 9.81
 
@@ -83,6 +92,56 @@ def packed_legs(geometry: Geometry, inertia: Inertia) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
+def rotation_entries_trig(cf, sf, cg, sg, ct, st):
+    """The nine entries (row-major) of R = Rz(θ) Ry(γ) Rx(φ) from the cosines and sines of
+    φ, γ, θ: the platform's orientation, for every kernel that needs it."""
+    return (
+        ct * cg,
+        ct * sg * sf - st * cf,
+        ct * sg * cf + st * sf,
+        st * cg,
+        st * sg * sf + ct * cf,
+        st * sg * cf - ct * sf,
+        -sg,
+        cg * sf,
+        cg * cf,
+    )
+
+
+@njit(cache=True, inline="always")
+def rotation_entries(phi, gam, the):
+    """:func:`rotation_entries_trig` of the angles φ, γ, θ (rad), as scalars (no allocation)."""
+    return rotation_entries_trig(
+        math.cos(phi), math.sin(phi), math.cos(gam), math.sin(gam), math.cos(the), math.sin(the)
+    )
+
+
+@njit(cache=True, inline="always")
+def leg_vector(x, y, z, r, px, py, pz, bx, by, bz):
+    """One leg at the pose: (arm R p (3), leg s = t + R p − b (3), its length ‖s‖), m.
+
+    ``x, y, z`` the platform origin t, ``r`` the nine entries of R
+    (:func:`rotation_entries_trig`), ``p`` the hinge in the platform frame and ``b`` the
+    base hinge, in the base frame."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    ax = r00 * px + r01 * py + r02 * pz
+    ay = r10 * px + r11 * py + r12 * pz
+    az = r20 * px + r21 * py + r22 * pz
+    lx = x + ax - bx
+    ly = y + ay - by
+    lz = z + az - bz
+    return ax, ay, az, lx, ly, lz, math.sqrt(lx * lx + ly * ly + lz * lz)
+
+
+@njit(cache=True, inline="always")
+def leg_jacobian_row(ax, ay, az, lx, ly, lz, length):
+    """The leg's row of the Jacobian ΔL̇ = J (v, ω): (u, R p × u), u = s / ‖s‖, from
+    :func:`leg_vector`'s arm, leg and length."""
+    ux, uy, uz = lx / length, ly / length, lz / length
+    return ux, uy, uz, ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
+
+
+@njit(cache=True, inline="always")
 def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
@@ -96,14 +155,7 @@ def leg_dynamics_into(pose, twist, base, plat, lp, m_out, h_out):
     Returns False if a leg has zero length or a universal joint is at its singularity
     (outputs then undefined).
     """
-    phi, gam, the = pose[3], pose[4], pose[5]
-    cf, sf = math.cos(phi), math.sin(phi)
-    cg, sg = math.cos(gam), math.sin(gam)
-    ct, st = math.cos(the), math.sin(the)
-    rot = np.empty((3, 3))
-    rot[0, 0], rot[0, 1], rot[0, 2] = ct * cg, ct * sg * sf - st * cf, ct * sg * cf + st * sf
-    rot[1, 0], rot[1, 1], rot[1, 2] = st * cg, st * sg * sf + ct * cf, st * sg * cf - ct * sf
-    rot[2, 0], rot[2, 1], rot[2, 2] = -sg, cg * sf, cg * cf
+    rot = rotation_entries(pose[3], pose[4], pose[5])
     vx, vy, vz = twist[0], twist[1], twist[2]
     wx, wy, wz = twist[3], twist[4], twist[5]
     mb, bc, tb, ab = lp[L_BARREL_MASS], lp[L_BARREL_COM], lp[L_BARREL_T], lp[L_BARREL_A]
@@ -127,14 +179,10 @@ def leg_dynamics_into(pose, twist, base, plat, lp, m_out, h_out):
     fu_sum = np.zeros(3)
     for i in range(6):
         # hinge, leg direction and the hinge's velocity and bias acceleration
-        bx, by, bz = plat[i, 0], plat[i, 1], plat[i, 2]
-        rx = rot[0, 0] * bx + rot[0, 1] * by + rot[0, 2] * bz
-        ry = rot[1, 0] * bx + rot[1, 1] * by + rot[1, 2] * bz
-        rz = rot[2, 0] * bx + rot[2, 1] * by + rot[2, 2] * bz
-        sx = pose[0] + rx - base[i, 0]
-        sy = pose[1] + ry - base[i, 1]
-        sz = pose[2] + rz - base[i, 2]
-        ell = math.sqrt(sx * sx + sy * sy + sz * sz)
+        rx, ry, rz, sx, sy, sz, ell = leg_vector(
+            pose[0], pose[1], pose[2], rot, plat[i, 0], plat[i, 1], plat[i, 2],
+            base[i, 0], base[i, 1], base[i, 2],
+        )  # fmt: skip
         if not ell > 1e-9:
             return False
         u[0], u[1], u[2] = sx / ell, sy / ell, sz / ell

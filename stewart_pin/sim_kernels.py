@@ -18,6 +18,26 @@ are evaluated at every right-hand-side call, and the legs' share ``ΔM, Δh`` (t
 Pinocchio closed-chain dynamics minus the platform alone) is supplied by the caller
 (held over a mechanics refresh period in production; exact, every call, in the
 reference path, by passing ``use_platform = False`` and the full ``M, h``).
+
+One right-hand side for one plant and for many
+----------------------------------------------
+Each law is one scalar, branch-free function: the cylinder and its valve in
+:mod:`stewart_pin.hydraulics` (:func:`~stewart_pin.hydraulics.cylinder_rates` composes
+them), the rotation and the leg geometry in :mod:`stewart_pin.leg_kernels`, the rigid
+platform (:func:`add_platform`) and the pose rates (:func:`pose_rates`) here.
+:func:`_rhs_lanes` composes them into the 43 rates of ``nl`` plants held plant-minor
+(row ``r`` of plant ``j`` at ``r · nl + j``, rows ``GX`` …, ``OD`` … below), with the loop
+over plants innermost everywhere.  It is compiled twice: with ``nl = 1`` and libm's
+``exp`` for one plant (:func:`rhs`, :func:`advance`, the reference path), and with
+``nl = NL`` = 16 and the vectorisable :func:`~stewart_pin.hydraulics.vexp` for the
+many-plant batch (:func:`rhs_batch`), where the compiler turns each loop over plants into
+SIMD instructions (AVX2: 4 plants each).  Likewise one stepping kernel
+(:func:`advance_plants`) integrates one plant or a batch, plant-minor, chunk by chunk of
+``nl`` plants: :func:`advance`, :func:`stewart_pin.step_kernels.advance_refreshed`,
+:func:`stewart_pin.step_kernels.advance_many_refreshed` and
+:func:`stewart_pin.batch_kernels.advance_many_batched` are its entry points.  The two
+compilations differ only in the exponential (``vexp`` is within 2 ulp of libm's), so a
+batch equals N single plants to round-off (``tests/test_batch_kernels.py``, 1e-12).
 """
 
 from __future__ import annotations
@@ -29,327 +49,423 @@ from numba import njit
 
 from stewart_pin.controllers import feedforward_current_1
 from stewart_pin.hydraulics import (
+    _N_PACKED,
     P_STROKE,
     actuator_force,
-    actuator_force_1,
-    damping_flow_1,
+    cylinder_rates,
     end_stop_force,
-    pressure_rates_1,
-    spool_rates_1,
     spool_stop_1,
     supply_pressure_rate,
-    valve_flow_1,
     valve_flows,
 )
+from stewart_pin.leg_kernels import (
+    leg_dynamics_into,
+    leg_jacobian_row,
+    leg_vector,
+    rotation_entries,
+    rotation_entries_trig,
+)
 from stewart_pin.pid import pid_update_1
+
+__all__ = [
+    "N_STATE",
+    "NL",
+    "rotation",
+    "rotation_entries",
+    "rotation_entries_trig",
+    "legs",
+    "legs_into",
+    "platform_dynamics",
+    "add_platform",
+    "pose_rates",
+    "rhs",
+    "rhs_batch",
+    "advance",
+    "advance_many",
+    "advance_plants",
+    "sample_controller",
+    "stop_spools",
+    "outputs",
+]
 
 N_STATE = 43
 GRAVITY = 9.81
 
+STATUS_OK = 0
+STATUS_NON_FINITE = 1
+STATUS_END_STOP = 2
+STATUS_SINGULAR_LEG = 3
 
-@njit(cache=True, inline="always")
-def rotation_entries(phi, gam, the):
-    """The nine entries (row-major) of R = Rz(θ) Ry(γ) Rx(φ), as scalars (no allocation)."""
-    cf, sf = math.cos(phi), math.sin(phi)
-    cg, sg = math.cos(gam), math.sin(gam)
-    ct, st = math.cos(the), math.sin(the)
-    return rotation_entries_trig(cf, sf, cg, sg, ct, st)
-
-
-@njit(cache=True, inline="always")
-def rotation_entries_trig(cf, sf, cg, sg, ct, st):
-    """:func:`rotation_entries` from the cosines and sines of φ, γ, θ (reused by the caller)."""
-    return (
-        ct * cg,
-        ct * sg * sf - st * cf,
-        ct * sg * cf + st * sf,
-        st * cg,
-        st * sg * sf + ct * cf,
-        st * sg * cf - ct * sf,
-        -sg,
-        cg * sf,
-        cg * cf,
-    )
+NL = 16
+"""Plants per call of :func:`rhs_batch` (the lanes of the vectorised loops; a batch is
+processed in chunks of NL, the last padded with copies of plant 0, computed and never
+committed).  A compile-time constant so that the compiler knows the rows' stride; 16 and
+not 8, which it unrolls completely instead of vectorising."""
+# rows of the plant-minor input array of the right-hand side
+GX = 0  # the states (43)
+GC = GX + N_STATE  # the valve currents, mA (6)
+GP = GC + 6  # the packed actuator parameters (ActuatorParams.packed)
+GB = GP + _N_PACKED  # the base hinges (18, row-major (6, 3)), m
+GL = GB + 18  # the platform hinges (18), m
+G0 = GL + 18  # the initial leg lengths ‖L0‖ (6), m
+GPP = G0 + 6  # the platform parameters (7): mass, principal inertia, centre of mass
+GME = GPP + 7  # the legs' share ΔM (36, row-major)
+GHE = GME + 36  # and Δh (6)
+GR = GHE + 6  # scratch: the rotation's nine entries, then cos θ, sin θ, cos γ, sin γ
+G_ROWS = GR + 13
+# rows of its output array
+OD = 0  # the 43 rates
+OW = OD + N_STATE  # scratch: the generalised force, then the acceleration (6)
+ODR = OW + 6  # scratch: the valves' draw on the supply (1)
+OM = ODR + 1  # scratch: the mass matrix, then its Cholesky factor (36)
+OK = OM + 36  # 1.0 where the mass matrix was positive definite, else 0.0
+O_ROWS = OK + 1
 
 
 @njit(cache=True)
 def rotation(phi, gam, the):
     """R = Rz(θ) Ry(γ) Rx(φ) as a (3, 3) array."""
-    r = np.empty((3, 3))
-    (
-        r[0, 0],
-        r[0, 1],
-        r[0, 2],
-        r[1, 0],
-        r[1, 1],
-        r[1, 2],
-        r[2, 0],
-        r[2, 1],
-        r[2, 2],
-    ) = rotation_entries(phi, gam, the)
-    return r
+    return np.array(rotation_entries(phi, gam, the)).reshape(3, 3)
 
 
 @njit(cache=True)
 def legs(pose, twist, base, plat, leg0):
     """(ΔL (6,), ΔL̇ (6,), J (6, 6)) from the pose and twist, closed form."""
-    r = rotation(pose[3], pose[4], pose[5])
+    r = rotation_entries(pose[3], pose[4], pose[5])
     jac = np.empty((6, 6))
     dl = np.empty(6)
     for i in range(6):
-        arm = r @ plat[i]
-        leg = pose[:3] + arm - base[i]
-        length = math.sqrt(leg[0] ** 2 + leg[1] ** 2 + leg[2] ** 2)
-        u = leg / length
+        ax, ay, az, lx, ly, lz, length = leg_vector(
+            pose[0], pose[1], pose[2], r, plat[i, 0], plat[i, 1], plat[i, 2],
+            base[i, 0], base[i, 1], base[i, 2],
+        )  # fmt: skip
+        jac[i, 0], jac[i, 1], jac[i, 2], jac[i, 3], jac[i, 4], jac[i, 5] = leg_jacobian_row(
+            ax, ay, az, lx, ly, lz, length
+        )
         dl[i] = length - leg0[i]
-        jac[i, 0:3] = u
-        jac[i, 3] = arm[1] * u[2] - arm[2] * u[1]
-        jac[i, 4] = arm[2] * u[0] - arm[0] * u[2]
-        jac[i, 5] = arm[0] * u[1] - arm[1] * u[0]
     return dl, jac @ twist, jac
 
 
 @njit(cache=True)
-def _cross(a, b):
-    return np.array(
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    )
+def legs_into(state, base, plat, leg0, dl):
+    """Piston displacements ΔL (m) of the pose in ``state[0:6]``, written into ``dl``."""
+    r = rotation_entries(state[3], state[4], state[5])
+    for i in range(6):
+        length = leg_vector(
+            state[0], state[1], state[2], r, plat[i, 0], plat[i, 1], plat[i, 2],
+            base[i, 0], base[i, 1], base[i, 2],
+        )[6]  # fmt: skip
+        dl[i] = length - leg0[i]
 
 
-@njit(cache=True)
-def _skew(c):
-    s = np.zeros((3, 3))
-    s[0, 1], s[0, 2] = -c[2], c[1]
-    s[1, 0], s[1, 2] = c[2], -c[0]
-    s[2, 0], s[2, 1] = -c[1], c[0]
-    return s
+@njit(cache=True, inline="always")
+def add_platform(r, wx, wy, wz, pp, po, ps, m, mo, h, ho, s):
+    """The rigid platform's ``M_p`` added to ``m`` and its ``h_p`` subtracted from ``h``.
+
+    ``r`` the rotation's nine entries, ``(wx, wy, wz)`` the angular velocity (rad/s),
+    base frame; the platform parameters (mass, Ixx, Iyy, Izz, cx, cy, cz: principal
+    inertia about the centre of mass and the centre of mass, in the platform frame) at
+    ``pp[po + s' k]`` (``s'`` = ``ps``); entry (a, b) of the mass matrix at
+    ``m[mo + s (6 a + b)]``, entry a of the bias at ``h[ho + s a]``.  Newton–Euler about
+    the origin, with ``c = R c_local`` and ``I_w = R diag(I) Rᵀ``::
+
+        M_p = [[m I, −m [c]×], [m [c]×, I_w − m [c]×²]]
+        h_p = [m ω×(ω×c) + m g ẑ,  ω × I_w ω + m c × (ω×(ω×c)) + c × m g ẑ]
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    mass = pp[po]
+    c0, c1, c2_ = pp[po + 4 * ps], pp[po + 5 * ps], pp[po + 6 * ps]
+    cx = r00 * c0 + r01 * c1 + r02 * c2_
+    cy = r10 * c0 + r11 * c1 + r12 * c2_
+    cz = r20 * c0 + r21 * c1 + r22 * c2_
+    i0, i1, i2 = pp[po + ps], pp[po + 2 * ps], pp[po + 3 * ps]
+    iw00 = r00 * r00 * i0 + r01 * r01 * i1 + r02 * r02 * i2
+    iw01 = r00 * r10 * i0 + r01 * r11 * i1 + r02 * r12 * i2
+    iw02 = r00 * r20 * i0 + r01 * r21 * i1 + r02 * r22 * i2
+    iw11 = r10 * r10 * i0 + r11 * r11 * i1 + r12 * r12 * i2
+    iw12 = r10 * r20 * i0 + r11 * r21 * i1 + r12 * r22 * i2
+    iw22 = r20 * r20 * i0 + r21 * r21 * i1 + r22 * r22 * i2
+    # −[c]×² = |c|² I − c cᵀ
+    c2 = cx * cx + cy * cy + cz * cz
+    m[mo] += mass
+    m[mo + 7 * s] += mass
+    m[mo + 14 * s] += mass
+    # −m [c]× in the upper right block, m [c]× in the lower left
+    m[mo + 4 * s] += mass * cz
+    m[mo + 5 * s] += -mass * cy
+    m[mo + 9 * s] += -mass * cz
+    m[mo + 11 * s] += mass * cx
+    m[mo + 15 * s] += mass * cy
+    m[mo + 16 * s] += -mass * cx
+    m[mo + 24 * s] += mass * cz
+    m[mo + 30 * s] += -mass * cy
+    m[mo + 19 * s] += -mass * cz
+    m[mo + 31 * s] += mass * cx
+    m[mo + 20 * s] += mass * cy
+    m[mo + 26 * s] += -mass * cx
+    m[mo + 21 * s] += iw00 + mass * (c2 - cx * cx)
+    m[mo + 28 * s] += iw11 + mass * (c2 - cy * cy)
+    m[mo + 35 * s] += iw22 + mass * (c2 - cz * cz)
+    m[mo + 22 * s] += iw01 - mass * cx * cy
+    m[mo + 27 * s] += iw01 - mass * cx * cy
+    m[mo + 23 * s] += iw02 - mass * cx * cz
+    m[mo + 33 * s] += iw02 - mass * cx * cz
+    m[mo + 29 * s] += iw12 - mass * cy * cz
+    m[mo + 34 * s] += iw12 - mass * cy * cz
+    wcx = wy * cz - wz * cy
+    wcy = wz * cx - wx * cz
+    wcz = wx * cy - wy * cx
+    fx = mass * (wy * wcz - wz * wcy)
+    fy = mass * (wz * wcx - wx * wcz)
+    fz = mass * (wx * wcy - wy * wcx) + mass * GRAVITY
+    lwx = iw00 * wx + iw01 * wy + iw02 * wz
+    lwy = iw01 * wx + iw11 * wy + iw12 * wz
+    lwz = iw02 * wx + iw12 * wy + iw22 * wz
+    h[ho] -= fx
+    h[ho + s] -= fy
+    h[ho + 2 * s] -= fz
+    h[ho + 3 * s] -= wy * lwz - wz * lwy + cy * fz - cz * fy
+    h[ho + 4 * s] -= wz * lwx - wx * lwz + cz * fx - cx * fz
+    h[ho + 5 * s] -= wx * lwy - wy * lwx + cx * fy - cy * fx
 
 
 @njit(cache=True)
 def platform_dynamics(pose, twist, plat_params):
-    """(M_p, h_p) of the rigid platform alone, about its origin, base frame.
-
-    ``plat_params`` = (mass, Ixx, Iyy, Izz, cx, cy, cz): principal inertia about the
-    centre of mass and the centre of mass, both in the platform frame.  Newton–Euler::
-
-        m (a + α × c + ω × (ω × c)) = F − m g ẑ ... about the origin:
-        M_p = [[m I, −m [c]×], [m [c]×, I_w − m [c]×²]]
-        h_p = [m ω×(ω×c) + m g ẑ,  ω × I_w ω + m c × (ω×(ω×c)) + m c × g ẑ]
-    """
-    m = plat_params[0]
-    r = rotation(pose[3], pose[4], pose[5])
-    c = r @ plat_params[4:7]
-    iw = r @ np.diag(plat_params[1:4]) @ r.T
-    sc = _skew(c)
-    mm = np.zeros((6, 6))
-    for k in range(3):
-        mm[k, k] = m
-    mm[0:3, 3:6] = -m * sc
-    mm[3:6, 0:3] = m * sc
-    mm[3:6, 3:6] = iw - m * (sc @ sc)
-    w = twist[3:6]
-    centripetal = _cross(w, _cross(w, c))
-    up = np.array([0.0, 0.0, m * GRAVITY])
-    h = np.empty(6)
-    h[0:3] = m * centripetal + up
-    h[3:6] = _cross(w, iw @ w) + m * _cross(c, centripetal) + _cross(c, up)
-    return mm, h
+    """(M_p (6, 6), h_p (6,)) of the rigid platform alone, about its origin, base frame
+    (:func:`add_platform`; ``plat_params`` = (mass, Ixx, Iyy, Izz, cx, cy, cz))."""
+    m = np.zeros(36)
+    h = np.zeros(6)
+    r = rotation_entries(pose[3], pose[4], pose[5])
+    add_platform(r, twist[3], twist[4], twist[5], plat_params, 0, 1, m, 0, h, 0, 1)
+    return m.reshape(6, 6), -h
 
 
-@njit(cache=True)
-def _cholesky_solve(a, b):
-    """Solve a x = b in place (a symmetric positive definite 6 × 6, overwritten by its
-    Cholesky factor with the reciprocals of the diagonal; x in b).  False unless a is
-    positive definite (NaN included)."""
-    n = 6
-    for j in range(n):  # the diagonal holds 1 / L_jj: one division per column
-        d = a[j, j]
-        for k in range(j):
-            d -= a[j, k] * a[j, k]
-        if not d > 0.0:
-            return False
-        inv = 1.0 / math.sqrt(d)
-        a[j, j] = inv
-        for i in range(j + 1, n):
-            v = a[i, j]
-            for k in range(j):
-                v -= a[i, k] * a[j, k]
-            a[i, j] = v * inv
-    for i in range(n):
-        v = b[i]
-        for k in range(i):
-            v -= a[i, k] * b[k]
-        b[i] = v * a[i, i]
-    for i in range(n - 1, -1, -1):
-        v = b[i]
-        for k in range(i + 1, n):
-            v -= a[k, i] * b[k]
-        b[i] = v * a[i, i]
-    return True
-
-
-@njit(cache=True)
-def rhs_into(
-    state, current, m_extra, h_extra, use_platform, pk, base, plat, leg0, pp, out, mm, jac, work
-):
-    """Time derivative of the 43-state vector written into ``out`` (no allocation).
-
-    ``mm`` (6, 6), ``jac`` (6, 6) and ``work`` (6,) are scratch arrays.  With
-    ``use_platform`` the rigid platform's own dynamics are added to ``m_extra, h_extra``;
-    without, those are the whole closed-chain ``M, h``.  Returns False if the mass
-    matrix is not positive definite.
-    """
-    x, y, z = state[0], state[1], state[2]
-    # the six trigonometric values once, for the rotation and the pose rates
-    cf, sf = math.cos(state[3]), math.sin(state[3])
-    cg, sg = math.cos(state[4]), math.sin(state[4])
-    ct, st = math.cos(state[5]), math.sin(state[5])
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries_trig(cf, sf, cg, sg, ct, st)
-    for k in range(6):
-        work[k] = 0.0
-    p_s = state[42]
-    draw = 0.0
-    for i in range(6):
-        bx, by, bz = plat[i, 0], plat[i, 1], plat[i, 2]
-        ax = r00 * bx + r01 * by + r02 * bz
-        ay = r10 * bx + r11 * by + r12 * bz
-        az = r20 * bx + r21 * by + r22 * bz
-        lx = x + ax - base[i, 0]
-        ly = y + ay - base[i, 1]
-        lz = z + az - base[i, 2]
-        length = math.sqrt(lx * lx + ly * ly + lz * lz)
-        ux, uy, uz = lx / length, ly / length, lz / length
-        j3 = ay * uz - az * uy
-        j4 = az * ux - ax * uz
-        j5 = ax * uy - ay * ux
-        jac[i, 0], jac[i, 1], jac[i, 2], jac[i, 3], jac[i, 4], jac[i, 5] = ux, uy, uz, j3, j4, j5
-        dl = length - leg0[i]
-        v = (
-            ux * state[6]
-            + uy * state[7]
-            + uz * state[8]
-            + j3 * state[9]
-            + j4 * state[10]
-            + j5 * state[11]
-        )
-        pa, pb, pd = state[24 + i], state[30 + i], state[36 + i]
-        force = actuator_force_1(dl, v, pa, pb, pk)
-        work[0] += ux * force
-        work[1] += uy * force
-        work[2] += uz * force
-        work[3] += j3 * force
-        work[4] += j4 * force
-        work[5] += j5 * force
-        spool, spool_rate = state[12 + i], state[18 + i]
-        qa, qb, qp = valve_flow_1(spool, pa, pb, p_s, pk)
-        draw += qp
-        qd, dpd = damping_flow_1(pa, pb, pd, pk)
-        dpa, dpb = pressure_rates_1(dl, v, pa, pb, qa, qb, qd, pk)
-        out[12 + i], out[18 + i] = spool_rates_1(spool, spool_rate, current[i], pk)
-        out[24 + i] = dpa
-        out[30 + i] = dpb
-        out[36 + i] = dpd
-    out[42] = supply_pressure_rate(p_s, draw, pk)
-    for a in range(6):
-        for b in range(6):
-            mm[a, b] = m_extra[a, b]
-        work[a] -= h_extra[a]
-    wx, wy, wz = state[9], state[10], state[11]
-    if use_platform:
-        m = pp[0]
-        # centre of mass c = R c_local, inertia I_w = R diag(I) Rᵀ
-        cx = r00 * pp[4] + r01 * pp[5] + r02 * pp[6]
-        cy = r10 * pp[4] + r11 * pp[5] + r12 * pp[6]
-        cz = r20 * pp[4] + r21 * pp[5] + r22 * pp[6]
-        i0, i1, i2 = pp[1], pp[2], pp[3]
-        iw00 = r00 * r00 * i0 + r01 * r01 * i1 + r02 * r02 * i2
-        iw01 = r00 * r10 * i0 + r01 * r11 * i1 + r02 * r12 * i2
-        iw02 = r00 * r20 * i0 + r01 * r21 * i1 + r02 * r22 * i2
-        iw11 = r10 * r10 * i0 + r11 * r11 * i1 + r12 * r12 * i2
-        iw12 = r10 * r20 * i0 + r11 * r21 * i1 + r12 * r22 * i2
-        iw22 = r20 * r20 * i0 + r21 * r21 * i1 + r22 * r22 * i2
-        # M_p = [[m I, −m [c]×], [m [c]×, I_w − m [c]×²]];  −[c]×² = |c|² I − c cᵀ
-        c2 = cx * cx + cy * cy + cz * cz
-        mm[0, 0] += m
-        mm[1, 1] += m
-        mm[2, 2] += m
-        # −m [c]× in the upper right block, m [c]× in the lower left
-        mm[0, 4] += m * cz
-        mm[0, 5] += -m * cy
-        mm[1, 3] += -m * cz
-        mm[1, 5] += m * cx
-        mm[2, 3] += m * cy
-        mm[2, 4] += -m * cx
-        mm[4, 0] += m * cz
-        mm[5, 0] += -m * cy
-        mm[3, 1] += -m * cz
-        mm[5, 1] += m * cx
-        mm[3, 2] += m * cy
-        mm[4, 2] += -m * cx
-        mm[3, 3] += iw00 + m * (c2 - cx * cx)
-        mm[4, 4] += iw11 + m * (c2 - cy * cy)
-        mm[5, 5] += iw22 + m * (c2 - cz * cz)
-        mm[3, 4] += iw01 - m * cx * cy
-        mm[4, 3] += iw01 - m * cx * cy
-        mm[3, 5] += iw02 - m * cx * cz
-        mm[5, 3] += iw02 - m * cx * cz
-        mm[4, 5] += iw12 - m * cy * cz
-        mm[5, 4] += iw12 - m * cy * cz
-        # h_p = [m ω×(ω×c) + m g ẑ,  ω × I_w ω + m c × (ω×(ω×c)) + c × m g ẑ]
-        wcx = wy * cz - wz * cy
-        wcy = wz * cx - wx * cz
-        wcz = wx * cy - wy * cx
-        ccx = wy * wcz - wz * wcy
-        ccy = wz * wcx - wx * wcz
-        ccz = wx * wcy - wy * wcx
-        fx = m * ccx
-        fy = m * ccy
-        fz = m * ccz + m * GRAVITY
-        lwx = iw00 * wx + iw01 * wy + iw02 * wz
-        lwy = iw01 * wx + iw11 * wy + iw12 * wz
-        lwz = iw02 * wx + iw12 * wy + iw22 * wz
-        work[0] -= fx
-        work[1] -= fy
-        work[2] -= fz
-        work[3] -= wy * lwz - wz * lwy + cy * fz - cz * fy
-        work[4] -= wz * lwx - wx * lwz + cz * fx - cx * fz
-        work[5] -= wx * lwy - wy * lwx + cx * fy - cy * fx
-    if not _cholesky_solve(mm, work):
-        return False
-    for k in range(6):
-        out[6 + k] = work[k]
-    # pose rates: inverse of ω = E(φ, γ, θ) · (φ̇, γ̇, θ̇)
-    out[0], out[1], out[2] = state[6], state[7], state[8]
+@njit(cache=True, inline="always")
+def pose_rates(wx, wy, wz, ct, st, cg, sg):
+    """(φ̇, γ̇, θ̇) of the angular velocity ω (base frame, rad/s): the inverse of
+    ω = E(φ, γ, θ) · (φ̇, γ̇, θ̇), from the cosines and sines of θ and γ."""
     phid = (ct * wx + st * wy) / cg
-    out[3] = phid
-    out[4] = -st * wx + ct * wy
-    out[5] = wz + sg * phid
-    return True
+    return phid, -st * wx + ct * wy, wz + sg * phid
+
+
+@njit(cache=True, inline="always")
+def _rotation_at(g, first, nl):
+    """The rotation's nine entries stored from row ``first`` of ``g``, ``nl`` apart."""
+    return (
+        g[first], g[first + nl], g[first + 2 * nl], g[first + 3 * nl], g[first + 4 * nl],
+        g[first + 5 * nl], g[first + 6 * nl], g[first + 7 * nl], g[first + 8 * nl],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _cholesky_lanes(o, nl):
+    """Solve ``M a = w`` for ``nl`` plants in lockstep: ``M`` at rows ``OM`` (overwritten by
+    its Cholesky factor with the reciprocals of the diagonal: one division per column),
+    ``w`` at rows ``OW`` (overwritten by ``a``); row ``OK`` set to 0.0 for a plant whose
+    matrix is not positive definite (NaN included)."""
+    for j in range(nl):
+        o[OK * nl + j] = 1.0
+    for c in range(6):
+        for k in range(c):
+            for j in range(nl):
+                o[(OM + 7 * c) * nl + j] -= o[(OM + 6 * c + k) * nl + j] ** 2
+        for j in range(nl):
+            d = o[(OM + 7 * c) * nl + j]
+            good = d > 0.0
+            o[OK * nl + j] = o[OK * nl + j] if good else 0.0
+            o[(OM + 7 * c) * nl + j] = 1.0 / math.sqrt(d if good else 1.0)
+        for r in range(c + 1, 6):
+            for k in range(c):
+                for j in range(nl):
+                    o[(OM + 6 * r + c) * nl + j] -= (
+                        o[(OM + 6 * r + k) * nl + j] * o[(OM + 6 * c + k) * nl + j]
+                    )
+            for j in range(nl):
+                o[(OM + 6 * r + c) * nl + j] *= o[(OM + 7 * c) * nl + j]
+    for r in range(6):  # forward, L y = w
+        for k in range(r):
+            for j in range(nl):
+                o[(OW + r) * nl + j] -= o[(OM + 6 * r + k) * nl + j] * o[(OW + k) * nl + j]
+        for j in range(nl):
+            o[(OW + r) * nl + j] *= o[(OM + 7 * r) * nl + j]
+    for r in range(5, -1, -1):  # back, Lᵀ a = y
+        for k in range(r + 1, 6):
+            for j in range(nl):
+                o[(OW + r) * nl + j] -= o[(OM + 6 * k + r) * nl + j] * o[(OW + k) * nl + j]
+        for j in range(nl):
+            o[(OW + r) * nl + j] *= o[(OM + 7 * r) * nl + j]
+
+
+@njit(cache=True, inline="always")
+def _rhs_lanes(g, o, nl, use_platform, simd):
+    """The 43 rates of ``nl`` plants, plant-minor: inputs in ``g`` (G_ROWS · nl), the
+    rates into ``o`` (O_ROWS · nl, rows from ``OD``) with row ``OK``.
+
+    With ``use_platform`` the rigid platform's own dynamics are added to the legs' share
+    (rows ``GME``, ``GHE``); without, those rows are the whole closed-chain ``M, h``.
+    One input and one output array, with the row stride ``nl`` a compile-time constant:
+    with more arrays, or a stride known only at run time, the compiler's run-time
+    aliasing checks exceed its budget and the loops over plants stay scalar.
+    """
+    for j in range(nl):  # the trigonometric values (calls: not vectorised), once
+        cf, sf = math.cos(g[(GX + 3) * nl + j]), math.sin(g[(GX + 3) * nl + j])
+        cg, sg = math.cos(g[(GX + 4) * nl + j]), math.sin(g[(GX + 4) * nl + j])
+        ct, st = math.cos(g[(GX + 5) * nl + j]), math.sin(g[(GX + 5) * nl + j])
+        r = rotation_entries_trig(cf, sf, cg, sg, ct, st)
+        for k in range(9):
+            g[(GR + k) * nl + j] = r[k]
+        for k, v in enumerate((ct, st, cg, sg)):
+            g[(GR + 9 + k) * nl + j] = v
+        o[ODR * nl + j] = 0.0
+        for k in range(6):
+            o[(OW + k) * nl + j] = 0.0
+    for i in range(6):
+        for j in range(nl):
+            ax, ay, az, lx, ly, lz, length = leg_vector(
+                g[GX * nl + j], g[(GX + 1) * nl + j], g[(GX + 2) * nl + j],
+                _rotation_at(g, GR * nl + j, nl),
+                g[(GL + 3 * i) * nl + j], g[(GL + 3 * i + 1) * nl + j], g[(GL + 3 * i + 2) * nl + j],
+                g[(GB + 3 * i) * nl + j], g[(GB + 3 * i + 1) * nl + j], g[(GB + 3 * i + 2) * nl + j],
+            )  # fmt: skip
+            ux, uy, uz, j3, j4, j5 = leg_jacobian_row(ax, ay, az, lx, ly, lz, length)
+            v = (  # the piston velocity ΔL̇ = J ξ
+                ux * g[(GX + 6) * nl + j]
+                + uy * g[(GX + 7) * nl + j]
+                + uz * g[(GX + 8) * nl + j]
+                + j3 * g[(GX + 9) * nl + j]
+                + j4 * g[(GX + 10) * nl + j]
+                + j5 * g[(GX + 11) * nl + j]
+            )
+            force, qp, dx, dxd, dpa, dpb, dpd = cylinder_rates(
+                length - g[(G0 + i) * nl + j], v,
+                g[(GX + 12 + i) * nl + j], g[(GX + 18 + i) * nl + j],
+                g[(GX + 24 + i) * nl + j], g[(GX + 30 + i) * nl + j], g[(GX + 36 + i) * nl + j],
+                g[(GX + 42) * nl + j], g[(GC + i) * nl + j], g, GP * nl + j, nl, simd,
+            )  # fmt: skip
+            o[OW * nl + j] += ux * force  # J_legᵀ F
+            o[(OW + 1) * nl + j] += uy * force
+            o[(OW + 2) * nl + j] += uz * force
+            o[(OW + 3) * nl + j] += j3 * force
+            o[(OW + 4) * nl + j] += j4 * force
+            o[(OW + 5) * nl + j] += j5 * force
+            o[ODR * nl + j] += qp
+            o[(OD + 12 + i) * nl + j] = dx
+            o[(OD + 18 + i) * nl + j] = dxd
+            o[(OD + 24 + i) * nl + j] = dpa
+            o[(OD + 30 + i) * nl + j] = dpb
+            o[(OD + 36 + i) * nl + j] = dpd
+    for j in range(nl):
+        o[(OD + 42) * nl + j] = supply_pressure_rate(
+            g[(GX + 42) * nl + j], o[ODR * nl + j], g, GP * nl + j, nl
+        )
+    for a in range(36):
+        for j in range(nl):
+            o[(OM + a) * nl + j] = g[(GME + a) * nl + j]
+    for a in range(6):
+        for j in range(nl):
+            o[(OW + a) * nl + j] -= g[(GHE + a) * nl + j]
+    if use_platform:
+        for j in range(nl):
+            add_platform(
+                _rotation_at(g, GR * nl + j, nl),
+                g[(GX + 9) * nl + j], g[(GX + 10) * nl + j], g[(GX + 11) * nl + j],
+                g, GPP * nl + j, nl, o, OM * nl + j, o, OW * nl + j, nl,
+            )  # fmt: skip
+    _cholesky_lanes(o, nl)
+    for k in range(6):
+        for j in range(nl):
+            o[(OD + 6 + k) * nl + j] = o[(OW + k) * nl + j]
+    for j in range(nl):
+        for k in range(3):
+            o[(OD + k) * nl + j] = g[(GX + 6 + k) * nl + j]
+        (o[(OD + 3) * nl + j], o[(OD + 4) * nl + j], o[(OD + 5) * nl + j]) = pose_rates(
+            g[(GX + 9) * nl + j], g[(GX + 10) * nl + j], g[(GX + 11) * nl + j],
+            g[(GR + 9) * nl + j], g[(GR + 10) * nl + j], g[(GR + 11) * nl + j], g[(GR + 12) * nl + j],
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def _rhs_one(g, o, use_platform):
+    """:func:`_rhs_lanes` of one plant (libm's exp, any polytropic index)."""
+    _rhs_lanes(g, o, 1, use_platform, False)
+
+
+@njit(cache=True, error_model="numpy")
+def rhs_batch(g, o):
+    """:func:`_rhs_lanes` of ``NL`` plants at once, vectorised (:func:`vexp`, isothermal
+    air): ``g`` (G_ROWS · NL,), ``o`` (O_ROWS · NL,), plant-minor."""
+    _rhs_lanes(g, o, NL, True, True)
+
+
+@njit(cache=True, inline="always")
+def _put_plant(gc, jj, nl, pk, base, plat, leg0, pp):
+    """Plant parameters into lane ``jj`` of a chunk ``gc`` of the right-hand side's input."""
+    for a in range(pk.shape[0]):
+        gc[(GP + a) * nl + jj] = pk[a]
+    for i in range(6):
+        gc[(G0 + i) * nl + jj] = leg0[i]
+        for k in range(3):
+            gc[(GB + 3 * i + k) * nl + jj] = base[i, k]
+            gc[(GL + 3 * i + k) * nl + jj] = plat[i, k]
+    for a in range(7):
+        gc[(GPP + a) * nl + jj] = pp[a]
+
+
+@njit(cache=True, inline="always")
+def _put_legs(gc, jj, nl, m_extra, h_extra):
+    """The legs' share ΔM (6, 6), Δh (6,) into lane ``jj`` of a chunk ``gc``."""
+    for a in range(6):
+        gc[(GHE + a) * nl + jj] = h_extra[a]
+        for b in range(6):
+            gc[(GME + 6 * a + b) * nl + jj] = m_extra[a, b]
 
 
 @njit(cache=True)
 def rhs(state, current, m_extra, h_extra, use_platform, pk, base, plat, leg0, plat_params):
-    """Time derivative of the 43-state vector (allocating wrapper of :func:`rhs_into`)."""
-    out = np.empty(N_STATE)
-    ok = rhs_into(
-        state,
-        current,
-        m_extra,
-        h_extra,
-        use_platform,
-        pk,
-        base,
-        plat,
-        leg0,
-        plat_params,
-        out,
-        np.empty((6, 6)),
-        np.empty((6, 6)),
-        np.empty(6),
-    )
-    if not ok:
+    """Time derivative of the 43-state vector (NaN where the mass matrix is not positive
+    definite).  With ``use_platform`` the rigid platform's own dynamics are added to
+    ``m_extra, h_extra``; without, those are the whole closed-chain ``M, h``."""
+    g = np.empty(G_ROWS)
+    o = np.empty(O_ROWS)
+    _put_plant(g, 0, 1, pk, base, plat, leg0, plat_params)
+    _put_legs(g, 0, 1, m_extra, h_extra)
+    g[GX : GX + N_STATE] = state
+    g[GC : GC + 6] = current
+    _rhs_one(g, o, use_platform)
+    out = o[OD : OD + N_STATE].copy()
+    if o[OK] == 0.0:
         out[:] = np.nan
     return out
+
+
+@njit(cache=True)
+def stop_spools(states, pk):
+    """Project the spools of states (43,) or (N, 43) onto their stroke, in place."""
+    flat = states.reshape(-1, N_STATE)
+    for k in range(flat.shape[0]):
+        for i in range(6):
+            flat[k, 12 + i], flat[k, 18 + i] = spool_stop_1(flat[k, 12 + i], flat[k, 18 + i], pk)
+
+
+@njit(cache=True)
+def outputs(states, currents, pk, base, plat, leg0):
+    """Derived signals of recorded states (N, 42): ΔL, ΔL̇, force, Q_A, Q_B, end-stop force."""
+    n = states.shape[0]
+    dl = np.empty((n, 6))
+    dlr = np.empty((n, 6))
+    force = np.empty((n, 6))
+    qa = np.empty((n, 6))
+    qb = np.empty((n, 6))
+    stop = np.empty((n, 6))
+    for k in range(n):
+        s = states[k]
+        d, r, _ = legs(s[0:6], s[6:12], base, plat, leg0)
+        dl[k], dlr[k] = d, r
+        force[k] = actuator_force(d, r, s[24:30], s[30:36], pk)
+        a, b = valve_flows(s[12:18], s[24:30], s[30:36], s[42], pk)
+        qa[k], qb[k] = a, b
+        stop[k] = end_stop_force(d, r, pk)
+    return dl, dlr, force, qa, qb, stop
 
 
 @njit(cache=True, inline="always")
@@ -400,37 +516,222 @@ def sample_controller(
         pid[3, i] = u
 
 
+@njit(cache=True, error_model="numpy")
+def _rk4(x, h, lanes, g, o, k, tmp, okc, nl, simd):
+    """One RK4 step of ``h`` for the plants with ``lanes[j]`` (the others untouched), the
+    spools' stops applied; clears ``lanes[j]`` where the step went non-finite (that
+    plant's state is left as it was).  ``x`` (43, plants) plant-minor; ``g``, ``o`` the
+    right-hand side's arrays by chunk of ``nl`` plants; ``k`` (4, 43 · nl), ``tmp`` (43,)
+    and ``okc`` (nl,) scratch.  Chunks without a stepping plant are skipped."""
+    for c in range(g.shape[0]):
+        j0 = c * nl
+        stepping = False
+        for jj in range(nl):
+            stepping = stepping or lanes[j0 + jj]
+        if not stepping:
+            continue
+        gc, oc = g[c], o[c]
+        for jj in range(nl):
+            okc[jj] = 1.0
+        # k1 = f(x), k2 = f(x + h/2 k1), k3 = f(x + h/2 k2), k4 = f(x + h k3)
+        for stage in range(4):
+            w = h if stage == 3 else 0.5 * h
+            for a in range(N_STATE):
+                for jj in range(nl):
+                    xa = x[a, j0 + jj]
+                    gc[(GX + a) * nl + jj] = (
+                        xa if stage == 0 else xa + w * k[stage - 1, a * nl + jj]
+                    )
+            if simd:
+                rhs_batch(gc, oc)
+            else:
+                _rhs_one(gc, oc, True)
+            for a in range(N_STATE):
+                for jj in range(nl):
+                    k[stage, a * nl + jj] = oc[(OD + a) * nl + jj]
+            for jj in range(nl):
+                okc[jj] *= oc[OK * nl + jj]
+        for jj in range(nl):
+            j = j0 + jj
+            if not lanes[j]:
+                continue
+            finite = okc[jj] > 0.0
+            for a in range(N_STATE):
+                i = a * nl + jj
+                tmp[a] = x[a, j] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+                if not math.isfinite(tmp[a]):
+                    finite = False
+            if not finite:
+                lanes[j] = False
+                continue
+            for a in range(N_STATE):
+                x[a, j] = tmp[a]
+            for i in range(6):  # the spools' mechanical stops (inelastic)
+                x[12 + i, j], x[18 + i, j] = spool_stop_1(
+                    x[12 + i, j], x[18 + i, j], gc, GP * nl + jj, nl
+                )
+
+
+@njit(cache=True, error_model="numpy")
+def advance_plants(
+    states, pids, gains, refs, block0s, active, clock, plans, legs_share, plants, diag, status,
+    done, dl, recording, simd,
+):  # fmt: skip
+    """Advance a batch of plants ``clock[0]`` blocks of ``n_sub`` RK4 steps of ``dt``,
+    sampling each plant's controller: the one stepping kernel of every entry point.
+
+    ``clock`` = (n_blocks, pid_every, mech_every, n_sub, dt, period, tau, limit, refine,
+    near_m, fail_m), shared by the plants; ``plans`` = (modes (N,), ff_tables
+    (N, K', 7, 6), cks (N, P)) the controllers (:class:`stewart_pin.controllers.ControlPlan`);
+    ``legs_share`` = (m_extra (N, 6, 6), h_extra (N, 6), lps (N, P')) the legs' share of the
+    dynamics and their packed parameters; ``plants`` = (pk (N, P), base and plat
+    (N, 6, 3), leg0 (N, 6), pp (N, 7)); ``recording`` = (rec_every, out_states, out_currents)
+    for plant 0 (empty arrays: nothing recorded).  The other arguments carry a leading
+    plant axis as in :func:`advance`; plants with ``active[j]`` false are skipped.
+
+    With ``mech_every`` > 0 the legs' share is refreshed in place
+    (:func:`stewart_pin.leg_kernels.leg_dynamics_into`) at every block that is a multiple
+    of it, and a plant stops after the mechanics period (or the call's last block) in
+    which its deepest end-stop penetration ``diag[j, 0]`` exceeded ``fail_m``; with 0
+    the share is held.  ``simd`` steps the plants ``NL`` at a time through
+    :func:`rhs_batch` (isothermal air only), else one at a time.  Writes each plant's
+    status (``STATUS_*``), its completed substeps and its ΔL (m) after the call into
+    ``status[j]``, ``done[j]``, ``dl[j]``; returns the rows recorded.
+    """
+    n_blocks, pid_every, mech_every, n_sub, dt, period, tau, limit, refine, near_m, fail_m = clock
+    modes, ff_tables, cks = plans
+    m_extra, h_extra, lps = legs_share
+    pk, base, plat, leg0, pp = plants
+    rec_every, out_states, out_currents = recording
+    n = states.shape[0]
+    nl = NL if simd else 1
+    chunks = (n + nl - 1) // nl
+    npad = chunks * nl
+    # the plant-minor inputs and outputs of the right-hand side, parameters filled once;
+    # padding lanes copy plant 0 (computed, never committed)
+    g = np.zeros((chunks, G_ROWS * nl))
+    o = np.zeros((chunks, O_ROWS * nl))
+    x = np.empty((N_STATE, npad))
+    live = np.zeros(npad, np.bool_)
+    for jp in range(npad):
+        j = jp if jp < n else 0
+        gc, jj = g[jp // nl], jp % nl
+        _put_plant(gc, jj, nl, pk[j], base[j], plat[j], leg0[j], pp[j])
+        _put_legs(gc, jj, nl, m_extra[j], h_extra[j])
+        live[jp] = jp < n and active[j]
+        for a in range(N_STATE):
+            x[a, jp] = states[j, a]
+    k = np.empty((4, N_STATE * nl))
+    tmp = np.empty(N_STATE)
+    okc = np.empty(nl)
+    fine = np.zeros(npad, np.bool_)
+    lanes = np.zeros(npad, np.bool_)
+    dlb = np.empty((n, 6))  # ΔL of each plant's current pose (m)
+    for j in range(n):
+        if live[j]:
+            status[j] = STATUS_OK
+            done[j] = 0
+            legs_into(states[j], base[j], plat[j], leg0[j], dlb[j])
+    row = 0
+    for b in range(n_blocks):
+        any_fine = False
+        for j in range(n):
+            if not live[j]:
+                continue
+            for a in range(N_STATE):
+                states[j, a] = x[a, j]
+            block = block0s[j] + b
+            if mech_every > 0 and block % mech_every == 0:
+                if not leg_dynamics_into(
+                    states[j, 0:6],
+                    states[j, 6:12],
+                    base[j],
+                    plat[j],
+                    lps[j],
+                    m_extra[j],
+                    h_extra[j],
+                ):
+                    status[j] = STATUS_SINGULAR_LEG
+                    live[j] = False
+                    continue
+                _put_legs(g[j // nl], j % nl, nl, m_extra[j], h_extra[j])
+            # the controller, from the legs' lengths at the block's start (dlb: the pose
+            # does not change between a substep's end and the next block's start)
+            if block % pid_every == 0:
+                sample_controller(
+                    states[j], pids[j], gains[j], refs[j], block, pid_every, period, tau,
+                    limit, modes[j], ff_tables[j], cks[j], dlb[j],
+                )  # fmt: skip
+            for i in range(6):
+                g[j // nl, (GC + i) * nl + j % nl] = pids[j, 3, i]
+            # a block that starts with a piston near a stop takes finer steps
+            fine[j] = False
+            if refine > 1 and n_sub > 0:
+                for i in range(6):
+                    if dlb[j, i] < near_m or dlb[j, i] > pk[j, P_STROKE] - near_m:
+                        fine[j] = True
+                any_fine = any_fine or fine[j]
+        for s in range(n_sub):
+            for j in range(npad):
+                lanes[j] = live[j] and not fine[j]
+            _rk4(x, dt, lanes, g, o, k, tmp, okc, nl, simd)
+            for j in range(n):
+                if live[j] and not fine[j] and not lanes[j]:
+                    status[j] = STATUS_NON_FINITE
+                    live[j] = False
+            if any_fine:
+                for _r in range(refine):
+                    for j in range(npad):
+                        lanes[j] = live[j] and fine[j]
+                    _rk4(x, dt / refine, lanes, g, o, k, tmp, okc, nl, simd)
+                    for j in range(n):
+                        if live[j] and fine[j] and not lanes[j]:
+                            status[j] = STATUS_NON_FINITE
+                            live[j] = False
+            for j in range(n):  # the end stops tracked after every substep
+                if not live[j]:
+                    continue
+                done[j] += 1
+                for a in range(6):  # the pose is all legs_into reads
+                    states[j, a] = x[a, j]
+                legs_into(states[j], base[j], plat[j], leg0[j], dlb[j])
+                step = (block0s[j] + b) * n_sub + s + 1  # global substep number
+                for i in range(6):
+                    pen = max(-dlb[j, i], dlb[j, i] - pk[j, P_STROKE])
+                    if pen > diag[j, 0]:
+                        diag[j, 0] = pen
+                        diag[j, 1] = i
+                    if pen > diag[j, 3] and diag[j, 2] < 0:
+                        diag[j, 2] = step
+                if j == 0 and step % rec_every == 0 and row < out_states.shape[0]:
+                    for a in range(N_STATE):
+                        out_states[row, a] = x[a, 0]
+                    for i in range(6):
+                        out_currents[row, i] = pids[0, 3, i]
+                    row += 1
+        for j in range(n):  # after each mechanics period: the end-stop failure check
+            if not live[j] or mech_every <= 0:
+                continue
+            if ((block0s[j] + b + 1) % mech_every == 0 or b == n_blocks - 1) and diag[
+                j, 0
+            ] > fail_m:
+                status[j] = STATUS_END_STOP
+                live[j] = False
+    for j in range(n):
+        if not active[j]:
+            continue
+        for a in range(N_STATE):
+            states[j, a] = x[a, j]
+        legs_into(states[j], base[j], plat[j], leg0[j], dl[j])
+    return row
+
+
 @njit(cache=True)
 def advance(
-    state,
-    pid,
-    gains,
-    ref,
-    block0,
-    n_blocks,
-    pid_every,
-    n_sub,
-    dt,
-    period,
-    tau,
-    limit,
-    mode,
-    ff_table,
-    ck,
-    m_extra,
-    h_extra,
-    pk,
-    base,
-    plat,
-    leg0,
-    pp,
-    rec_every,
-    out_states,
-    out_currents,
-    diag,
-    refine=1,
-    near_m=0.0,
-):
+    state, pid, gains, ref, block0, n_blocks, pid_every, n_sub, dt, period, tau, limit, mode,
+    ff_table, ck, m_extra, h_extra, pk, base, plat, leg0, pp, rec_every, out_states,
+    out_currents, diag, refine=1, near_m=0.0,
+):  # fmt: skip
     """Advance ``n_blocks`` blocks of ``n_sub`` RK4 steps of ``dt``, sampling the controller.
 
     Blocks are numbered globally from ``block0``; the controller samples at the start of
@@ -443,7 +744,8 @@ def advance(
     ``pid`` (7, 6) rows, updated in place: integral (m·s), derivative term (mA), previous
     error (m), current (mA), trapezoid error integral (m·s), last sampled error (m),
     feedforward current (mA).
-    ``gains`` (3, 6) = kp, ki, kd.  Every ``rec_every`` global substeps the state and the
+    ``gains`` (3, 6) = kp, ki, kd.  The legs' share ``m_extra`` (6, 6), ``h_extra`` (6,)
+    is held.  Every ``rec_every`` global substeps the state and the
     current are written to the next row of ``out_states`` / ``out_currents``.
     ``diag`` (4,) tracks the end stops after every substep, in place: [0] the deepest
     penetration so far (m), [1] its cylinder (0..5), [2] the global substep of the first
@@ -455,207 +757,26 @@ def advance(
     Returns (completed substeps, recorded rows); fewer substeps than ``n_blocks * n_sub``
     means the state became non-finite (it is left at the last finite state).
     """
-    k1 = np.empty(N_STATE)
-    k2 = np.empty(N_STATE)
-    k3 = np.empty(N_STATE)
-    k4 = np.empty(N_STATE)
-    tmp = np.empty(N_STATE)
-    mm = np.empty((6, 6))
-    jac = np.empty((6, 6))
-    work = np.empty(6)
-    dl = np.empty(6)
-    current = np.empty(6)
-    done = 0
-    row = 0
-    for b in range(n_blocks):
-        block = block0 + b
-        if block % pid_every == 0:
-            legs_into(state, base, plat, leg0, dl)
-            sample_controller(
-                state, pid, gains, ref, block, pid_every, period, tau, limit, mode, ff_table, ck, dl
-            )
-        for i in range(6):
-            current[i] = pid[3, i]
-        reps, h = 1, dt
-        if refine > 1 and n_sub > 0:
-            legs_into(state, base, plat, leg0, dl)
-            for i in range(6):
-                if dl[i] < near_m or dl[i] > pk[P_STROKE] - near_m:
-                    reps, h = refine, dt / refine
-        for _ in range(n_sub):
-            for _r in range(reps):
-                ok = rhs_into(
-                    state,
-                    current,
-                    m_extra,
-                    h_extra,
-                    True,
-                    pk,
-                    base,
-                    plat,
-                    leg0,
-                    pp,
-                    k1,
-                    mm,
-                    jac,
-                    work,
-                )
-                for a in range(N_STATE):
-                    tmp[a] = state[a] + 0.5 * h * k1[a]
-                ok &= rhs_into(
-                    tmp,
-                    current,
-                    m_extra,
-                    h_extra,
-                    True,
-                    pk,
-                    base,
-                    plat,
-                    leg0,
-                    pp,
-                    k2,
-                    mm,
-                    jac,
-                    work,
-                )
-                for a in range(N_STATE):
-                    tmp[a] = state[a] + 0.5 * h * k2[a]
-                ok &= rhs_into(
-                    tmp,
-                    current,
-                    m_extra,
-                    h_extra,
-                    True,
-                    pk,
-                    base,
-                    plat,
-                    leg0,
-                    pp,
-                    k3,
-                    mm,
-                    jac,
-                    work,
-                )
-                for a in range(N_STATE):
-                    tmp[a] = state[a] + h * k3[a]
-                ok &= rhs_into(
-                    tmp,
-                    current,
-                    m_extra,
-                    h_extra,
-                    True,
-                    pk,
-                    base,
-                    plat,
-                    leg0,
-                    pp,
-                    k4,
-                    mm,
-                    jac,
-                    work,
-                )
-                finite = ok
-                for a in range(N_STATE):
-                    tmp[a] = state[a] + h / 6.0 * (k1[a] + 2.0 * k2[a] + 2.0 * k3[a] + k4[a])
-                    if not math.isfinite(tmp[a]):
-                        finite = False
-                if not finite:
-                    return done, row
-                for a in range(N_STATE):
-                    state[a] = tmp[a]
-                for i in range(6):  # the spools' mechanical stops (inelastic)
-                    state[12 + i], state[18 + i] = spool_stop_1(state[12 + i], state[18 + i], pk)
-            done += 1
-            legs_into(state, base, plat, leg0, dl)
-            for i in range(6):
-                pen = max(-dl[i], dl[i] - pk[P_STROKE])
-                if pen > diag[0]:
-                    diag[0] = pen
-                    diag[1] = i
-                if pen > diag[3] and diag[2] < 0:
-                    diag[2] = block0 * n_sub + done
-            if (block0 * n_sub + done) % rec_every == 0 and row < out_states.shape[0]:
-                for a in range(N_STATE):
-                    out_states[row, a] = state[a]
-                for i in range(6):
-                    out_currents[row, i] = current[i]
-                row += 1
-    return done, row
-
-
-@njit(cache=True)
-def stop_spools(states, pk):
-    """Project the spools of states (43,) or (N, 43) onto their stroke, in place."""
-    flat = states.reshape(-1, N_STATE)
-    for k in range(flat.shape[0]):
-        for i in range(6):
-            flat[k, 12 + i], flat[k, 18 + i] = spool_stop_1(flat[k, 12 + i], flat[k, 18 + i], pk)
-
-
-@njit(cache=True)
-def legs_into(state, base, plat, leg0, dl):
-    """Piston displacements ΔL (m) of the pose in ``state[0:6]``, written into ``dl``."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_entries(state[3], state[4], state[5])
-    for i in range(6):
-        bx, by, bz = plat[i, 0], plat[i, 1], plat[i, 2]
-        lx = state[0] + r00 * bx + r01 * by + r02 * bz - base[i, 0]
-        ly = state[1] + r10 * bx + r11 * by + r12 * bz - base[i, 1]
-        lz = state[2] + r20 * bx + r21 * by + r22 * bz - base[i, 2]
-        dl[i] = math.sqrt(lx * lx + ly * ly + lz * lz) - leg0[i]
-
-
-@njit(cache=True)
-def outputs(states, currents, pk, base, plat, leg0):
-    """Derived signals of recorded states (N, 42): ΔL, ΔL̇, force, Q_A, Q_B, end-stop force."""
-    n = states.shape[0]
-    dl = np.empty((n, 6))
-    dlr = np.empty((n, 6))
-    force = np.empty((n, 6))
-    qa = np.empty((n, 6))
-    qb = np.empty((n, 6))
-    stop = np.empty((n, 6))
-    for k in range(n):
-        s = states[k]
-        d, r, _ = legs(s[0:6], s[6:12], base, plat, leg0)
-        dl[k], dlr[k] = d, r
-        force[k] = actuator_force(d, r, s[24:30], s[30:36], pk)
-        a, b = valve_flows(s[12:18], s[24:30], s[30:36], s[42], pk)
-        qa[k], qb[k] = a, b
-        stop[k] = end_stop_force(d, r, pk)
-    return dl, dlr, force, qa, qb, stop
+    done = np.zeros(1, np.int64)
+    rows = advance_plants(
+        state[None, :], pid[None, :, :], gains[None, :, :], ref[None, :, :],
+        np.array([block0]), np.ones(1, np.bool_),
+        (n_blocks, pid_every, 0, n_sub, dt, period, tau, limit, refine, near_m, np.inf),
+        (np.array([mode]), ff_table[None, :, :, :], ck[None, :]),
+        (m_extra[None, :, :], h_extra[None, :], np.zeros((1, 1))),
+        (pk[None, :], base[None, :, :], plat[None, :, :], leg0[None, :], pp[None, :]),
+        diag[None, :], np.zeros(1, np.int64), done, np.empty((1, 6)),
+        (rec_every, out_states, out_currents), False,
+    )  # fmt: skip
+    return done[0], rows
 
 
 @njit(cache=True)
 def advance_many(
-    states,
-    pids,
-    gains,
-    refs,
-    block0s,
-    active,
-    n_blocks,
-    pid_every,
-    n_sub,
-    dt,
-    period,
-    tau,
-    limit,
-    modes,
-    ff_tables,
-    cks,
-    m_extra,
-    h_extra,
-    pk,
-    base,
-    plat,
-    leg0,
-    pp,
-    diag,
-    done,
-    dl,
-    refine=1,
-    near_m=0.0,
-):
+    states, pids, gains, refs, block0s, active, n_blocks, pid_every, n_sub, dt, period, tau,
+    limit, modes, ff_tables, cks, m_extra, h_extra, pk, base, plat, leg0, pp, diag, done, dl,
+    refine=1, near_m=0.0,
+):  # fmt: skip
     """:func:`advance` for a batch of plants in one compiled call (nothing recorded).
 
     The controllers' plans come batched too: ``modes`` (N,), ``ff_tables`` (N, K', 7, 6)
@@ -668,39 +789,11 @@ def advance_many(
     are shared. Plants with ``active[j]`` false are skipped. Writes each plant's completed
     substeps into ``done[j]`` and its ΔL after the call into ``dl[j]`` (m).
     """
-    no_states = np.empty((0, N_STATE))
-    no_currents = np.empty((0, 6))
-    for j in range(states.shape[0]):
-        if not active[j]:
-            continue
-        done[j], _ = advance(
-            states[j],
-            pids[j],
-            gains[j],
-            refs[j],
-            block0s[j],
-            n_blocks,
-            pid_every,
-            n_sub,
-            dt,
-            period,
-            tau,
-            limit,
-            modes[j],
-            ff_tables[j],
-            cks[j],
-            m_extra[j],
-            h_extra[j],
-            pk[j],
-            base[j],
-            plat[j],
-            leg0[j],
-            pp[j],
-            1,
-            no_states,
-            no_currents,
-            diag[j],
-            refine,
-            near_m,
-        )
-        legs_into(states[j], base[j], plat[j], leg0[j], dl[j])
+    n = states.shape[0]
+    advance_plants(
+        states, pids, gains, refs, block0s, active,
+        (n_blocks, pid_every, 0, n_sub, dt, period, tau, limit, refine, near_m, np.inf),
+        (modes, ff_tables, cks), (m_extra, h_extra, np.zeros((n, 1))),
+        (pk, base, plat, leg0, pp), diag, np.zeros(n, np.int64), done, dl,
+        (1, np.empty((0, N_STATE)), np.empty((0, 6))), False,
+    )  # fmt: skip
