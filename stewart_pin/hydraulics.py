@@ -444,13 +444,13 @@ _N_PACKED = 33
 # Every law below is written once, as a scalar, branch-free function (selects, no early
 # returns) that numba inlines into its caller: the single plant's right-hand side, the
 # many-plant (SIMD) right-hand side of stewart_pin.batch_kernels, the controllers' models
-# and the array wrappers further down all run these same lines.  A law reads parameter
-# ``P_X`` of its plant at ``pk[o + s * P_X]``: one plant's :meth:`ActuatorParams.packed`
-# array is ``o = 0, s = 1`` (the defaults); the batch's plant-minor rows are ``o`` = the
-# plant's first row, ``s`` = the plants per row.  ``simd=True`` (the batch) takes the
-# exponential as :func:`vexp`, a polynomial the compiler vectorises, and isothermal air
-# (``air_polytropic_index = 1``, which the batch requires); ``simd=False`` libm's ``exp``
-# and any polytropic index.
+# and the array wrappers further down all run these same lines.  ``pk`` is one plant's
+# :meth:`ActuatorParams.packed` array, or the tuple of the same values (what the batch
+# passes for each plant: an array handed into an inlined function inside the loop over
+# plants costs reference counting that stops the compiler vectorising the loop).
+# ``simd=True`` (the batch) takes the exponential as :func:`vexp`, a polynomial the
+# compiler vectorises, and isothermal air (``air_polytropic_index = 1``, which the batch
+# requires); ``simd=False`` libm's ``exp`` and any polytropic index.
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -463,44 +463,70 @@ def vexp(x):
     k = math.floor(x * 1.4426950408889634 + 0.5)
     r = (x - k * 0.6931471803691238) - k * 1.9082149292705877e-10
     p = 1.6059043836821613e-10
-    for c in _EXP_TAYLOR:  # a tuple of constants: unrolled by the compiler
-        p = p * r + c
+    p = p * r + 2.08767569878681e-09
+    p = p * r + 2.505210838544172e-08
+    p = p * r + 2.755731922398589e-07
+    p = p * r + 2.7557319223985893e-06
+    p = p * r + 2.48015873015873e-05
+    p = p * r + 0.0001984126984126984
+    p = p * r + 0.001388888888888889
+    p = p * r + 0.008333333333333333
+    p = p * r + 0.041666666666666664
+    p = p * r + 0.16666666666666666
+    p = p * r + 0.5
+    p = p * r + 1.0
+    p = p * r + 1.0
     a = abs(k)
     two = 2.0 if k >= 0.0 else 0.5
     s = 1.0
-    for _ in range(10):  # the binary digits of |k| <= 1023, low first (unrolled)
-        half = math.floor(a * 0.5)
-        s = s * two if a - 2.0 * half > 0.5 else s
-        two *= two
-        a = half
+    # ten binary digits of |k| <= 1023, unrolled (a loop here stops the vectoriser)
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    half = math.floor(a * 0.5)
+    s = s * two if a - 2.0 * half > 0.5 else s
+    two *= two
+    a = half
+    s = s * two if a > 0.5 else s
     return p * s
 
 
-_EXP_TAYLOR = (
-    2.08767569878681e-09,
-    2.505210838544172e-08,
-    2.755731922398589e-07,
-    2.7557319223985893e-06,
-    2.48015873015873e-05,
-    0.0001984126984126984,
-    0.001388888888888889,
-    0.008333333333333333,
-    0.041666666666666664,
-    0.16666666666666666,
-    0.5,
-    1.0,
-    1.0,
-)
-"""1/12! … 1/0!: the Horner coefficients of :func:`vexp` after its leading 1/13!."""
-
-
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _exp(x, simd):
     """exp(x): :func:`vexp` in the vectorised batch, libm's otherwise."""
     return vexp(x) if simd else math.exp(x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _signed_sqrt(dp, p_lam):
     """√|Δp| sign(Δp), smoothed to a linear law for |Δp| ≲ p_lam.
 
@@ -509,19 +535,19 @@ def _signed_sqrt(dp, p_lam):
     return dp / math.sqrt(math.sqrt(dp * dp + p_lam * p_lam))
 
 
-@njit(cache=True, inline="always")
-def valve_flow_1(x, pa, pb, ps, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def valve_flow_1(x, pa, pb, ps, pk):
     """(Q_A, Q_B, Q_P) of one valve at supply pressure ``ps``, m³/s.
 
     Q_A, Q_B flow into chambers A and B; Q_P is the flow the valve takes from its supply
     port (the metering flow P → A or P → B plus the null leakage of both P edges).  The
     opening is the spool position, bounded by the spool stroke.
     """
-    kv = pk[o + s * P_KV]
-    lam = pk[o + s * P_PLAM]
-    g = pk[o + s * P_GLEAK]
-    pt = pk[o + s * P_TANK]
-    stop = pk[o + s * P_XSTOP]
+    kv = pk[P_KV]
+    lam = pk[P_PLAM]
+    g = pk[P_GLEAK]
+    pt = pk[P_TANK]
+    stop = pk[P_XSTOP]
     x = min(max(x, -stop), stop)
     opens_a = x >= 0.0  # P → A and B → T meter; else A → T and P → B
     edge_1 = kv * x * _signed_sqrt(ps - pa if opens_a else pa - pt, lam)
@@ -538,15 +564,15 @@ def valve_flow_1(x, pa, pb, ps, pk, o=0, s=1):
     return p_a - a_t, p_b - b_t, p_a + p_b
 
 
-@njit(cache=True, inline="always")
-def spool_acceleration_1(x, xd, current_ma, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def spool_acceleration_1(x, xd, current_ma, pk):
     """ẍ of one free normalised spool for the coil current (mA), 1/s² (stop not applied)."""
-    w = pk[o + s * P_WV]
-    return w * w * (current_ma / pk[o + s * P_IRATED] - x) - 2.0 * pk[o + s * P_ZV] * w * xd
+    w = pk[P_WV]
+    return w * w * (current_ma / pk[P_IRATED] - x) - 2.0 * pk[P_ZV] * w * xd
 
 
-@njit(cache=True, inline="always")
-def spool_rates_1(x, xd, current_ma, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def spool_rates_1(x, xd, current_ma, pk):
     """(ẋ, ẍ) of one spool with its mechanical stops at ± ``spool_stroke``.
 
     On a stop the spool can only leave it: motion and acceleration into the stop are
@@ -554,9 +580,9 @@ def spool_rates_1(x, xd, current_ma, pk, o=0, s=1):
     the spool's own rate 4 ω_v.  The integrator also projects the state onto the stroke
     after every step (:func:`spool_stop_1`): an inelastic stop.
     """
-    acc = spool_acceleration_1(x, xd, current_ma, pk, o, s)
-    stop = pk[o + s * P_XSTOP]
-    w = pk[o + s * P_WV]
+    acc = spool_acceleration_1(x, xd, current_ma, pk)
+    stop = pk[P_XSTOP]
+    w = pk[P_WV]
     at_hi, at_lo = x >= stop, x <= -stop
     rate = min(xd, 0.0) if at_hi else (max(xd, 0.0) if at_lo else xd)
     acc = (
@@ -567,10 +593,10 @@ def spool_rates_1(x, xd, current_ma, pk, o=0, s=1):
     return rate, acc
 
 
-@njit(cache=True, inline="always")
-def spool_stop_1(x, xd, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def spool_stop_1(x, xd, pk):
     """(x, ẋ) projected onto the stroke: on or past a stop, at the stop with no velocity into it."""
-    stop = pk[o + s * P_XSTOP]
+    stop = pk[P_XSTOP]
     at_hi, at_lo = x >= stop, x <= -stop
     return (
         stop if at_hi else (-stop if at_lo else x),
@@ -578,8 +604,8 @@ def spool_stop_1(x, xd, pk, o=0, s=1):
     )
 
 
-@njit(cache=True, inline="always")
-def _mixture(p, pk, o, s, simd):
+@njit(cache=True, inline="always", error_model="numpy")
+def _mixture(p, pk, simd):
     """(v, −dv/dp) of the oil–air mixture at gauge pressure ``p`` (Pa): its volume per
     unit volume of its oil at atmospheric pressure and that volume's compliance (1/Pa).
 
@@ -590,21 +616,21 @@ def _mixture(p, pk, o, s, simd):
     twelve times."""
     pa = max(p + ATMOSPHERE_PA, 1.0)
     inv_pa = 1.0 / pa
-    inv_beta = 1.0 / pk[o + s * P_BETA]
-    n = pk[o + s * P_NPOLY]
+    inv_beta = 1.0 / pk[P_BETA]
+    n = pk[P_NPOLY]
     ratio = ATMOSPHERE_PA * inv_pa
     ratio = ratio if simd or n == 1.0 else ratio ** (1.0 / n)  # isothermal: no power
     liquid = _exp(-(pa - ATMOSPHERE_PA) * inv_beta, simd)
-    air_r = pk[o + s * P_AIR_R]
+    air_r = pk[P_AIR_R]
     low = pa < ATMOSPHERE_PA  # below atmospheric pressure air comes out of solution
-    free = pk[o + s * P_AIR_E] + (air_r * (1.0 - pa * (1.0 / ATMOSPHERE_PA)) if low else 0.0)
+    free = pk[P_AIR_E] + (air_r * (1.0 - pa * (1.0 / ATMOSPHERE_PA)) if low else 0.0)
     release = air_r * (1.0 / ATMOSPHERE_PA) * ratio if low else 0.0
     gas = free * ratio
     return liquid + gas, liquid * inv_beta + gas * inv_pa / n + release
 
 
-@njit(cache=True, inline="always")
-def specific_volume(p, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def specific_volume(p, pk):
     """v(p): volume of the oil–air mixture per unit volume of its oil at atmospheric pressure.
 
     ``v = exp(−(p_abs − p_atm)/β) + x(p) (p_atm / p_abs)^(1/n)`` with the free air
@@ -612,11 +638,11 @@ def specific_volume(p, pk, o=0, s=1):
     Henry's law in equilibrium, Gholizadeh et al. 2011).  A chamber of volume V holds
     oil of atmospheric volume ``V / v(p)``: what mass conservation is stated in.
     """
-    return _mixture(p, pk, o, s, False)[0]
+    return _mixture(p, pk, False)[0]
 
 
-@njit(cache=True, inline="always")
-def effective_bulk_modulus(p, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def effective_bulk_modulus(p, pk):
     """β_e(p) = −v / (dv/dp) of the oil–air mixture at gauge pressure ``p`` (Pa).
 
     A function of the pressure alone (no hysteresis), so ``ṗ = β_e(p) / V · (Q − V̇)``
@@ -624,87 +650,87 @@ def effective_bulk_modulus(p, pk, o=0, s=1):
     equals the oil's ``β`` at high pressure and falls towards ``n p_abs`` as the free
     air expands near vacuum, which holds a drained chamber above absolute zero.
     """
-    v, compliance = _mixture(p, pk, o, s, False)
+    v, compliance = _mixture(p, pk, False)
     return v / compliance
 
 
-@njit(cache=True, inline="always")
-def chamber_pressure_rate(p, volume, net_flow, pk, o=0, s=1, simd=False):
+@njit(cache=True, inline="always", error_model="numpy")
+def chamber_pressure_rate(p, volume, net_flow, pk, simd=False):
     """ṗ = β_e(p) / V · Q_net (Pa/s) of a chamber of ``volume`` (m³) at gauge pressure ``p``.
 
     :func:`effective_bulk_modulus` over the volume times the flow, with one division more
     than the mixture's law (:func:`_mixture`)."""
-    v, compliance = _mixture(p, pk, o, s, simd)
+    v, compliance = _mixture(p, pk, simd)
     return v * net_flow / (compliance * volume)
 
 
-@njit(cache=True, inline="always")
-def relief_flow(p, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def relief_flow(p, pk):
     """Flow out of a chamber through its relief valve (m³/s, ≥ 0)."""
-    over = p - pk[o + s * P_PRELIEF]
-    return pk[o + s * P_KRELIEF] * over if over > 0.0 else 0.0
+    over = p - pk[P_PRELIEF]
+    return pk[P_KRELIEF] * over if over > 0.0 else 0.0
 
 
-@njit(cache=True, inline="always")
-def chamber_volumes_1(y, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def chamber_volumes_1(y, pk):
     """(V_A, V_B) in m³ at piston displacement ``y`` (m); never below the dead volumes."""
-    stroke = pk[o + s * P_STROKE]
+    stroke = pk[P_STROKE]
     y_in = min(max(y, 0.0), stroke)
     return (
-        pk[o + s * P_V0A] + pk[o + s * P_AREA_A] * y_in,
-        pk[o + s * P_V0B] + pk[o + s * P_AREA_B] * (stroke - y_in),
+        pk[P_V0A] + pk[P_AREA_A] * y_in,
+        pk[P_V0B] + pk[P_AREA_B] * (stroke - y_in),
     )
 
 
-@njit(cache=True, inline="always")
-def damping_flow_1(pa, pb, pd, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def damping_flow_1(pa, pb, pd, pk):
     """(Q_d, ṗ_d): flow A → B through the damping network (m³/s) and its state's rate (Pa/s)."""
     diff = pa - pb - pd
-    return pk[o + s * P_CD] * diff, diff / pk[o + s * P_TAUD]
+    return pk[P_CD] * diff, diff / pk[P_TAUD]
 
 
-@njit(cache=True, inline="always")
-def port_flows_1(pa, pb, qa, qb, qd, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def port_flows_1(pa, pb, qa, qb, qd, pk):
     """(Q_net,A, Q_net,B): flow into each chamber through everything but the piston, m³/s.
 
     Valve flows, seal leakage (internal A → B and external), damping network, relief.
     """
-    leak = pk[o + s * P_CI] * (pa - pb) + qd
-    ce = pk[o + s * P_CE]
+    leak = pk[P_CI] * (pa - pb) + qd
+    ce = pk[P_CE]
     return (
-        qa - leak - ce * pa - relief_flow(pa, pk, o, s),
-        qb + leak - ce * pb - relief_flow(pb, pk, o, s),
+        qa - leak - ce * pa - relief_flow(pa, pk),
+        qb + leak - ce * pb - relief_flow(pb, pk),
     )
 
 
-@njit(cache=True, inline="always")
-def pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk, o=0, s=1, simd=False):
+@njit(cache=True, inline="always", error_model="numpy")
+def pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk, simd=False):
     """(ṗ_A, ṗ_B) in Pa/s of one cylinder: ``β_e(p)/V · (Q_net − V̇)`` for each chamber.
 
     ``V̇ = ±A v`` while the piston is inside its stroke; on an end stop the chamber
     volume is held (the stop takes the motion), consistent with :func:`chamber_volumes_1`.
     """
-    va, vb = chamber_volumes_1(y, pk, o, s)
-    net_a, net_b = port_flows_1(pa, pb, qa, qb, qd, pk, o, s)
-    inside = 0.0 <= y <= pk[o + s * P_STROKE]
-    net_a = net_a - pk[o + s * P_AREA_A] * v if inside else net_a
-    net_b = net_b + pk[o + s * P_AREA_B] * v if inside else net_b
+    va, vb = chamber_volumes_1(y, pk)
+    net_a, net_b = port_flows_1(pa, pb, qa, qb, qd, pk)
+    inside = 0.0 <= y <= pk[P_STROKE]
+    net_a = net_a - pk[P_AREA_A] * v if inside else net_a
+    net_b = net_b + pk[P_AREA_B] * v if inside else net_b
     return (
-        chamber_pressure_rate(pa, va, net_a, pk, o, s, simd),
-        chamber_pressure_rate(pb, vb, net_b, pk, o, s, simd),
+        chamber_pressure_rate(pa, va, net_a, pk, simd),
+        chamber_pressure_rate(pb, vb, net_b, pk, simd),
     )
 
 
-@njit(cache=True, inline="always")
-def end_stop_force_1(y, v, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def end_stop_force_1(y, v, pk):
     """Force of the end stops on one piston (N, + extends); zero inside [0, stroke]."""
-    k, c, stroke = pk[o + s * P_KSTOP], pk[o + s * P_CSTOP], pk[o + s * P_STROKE]
+    k, c, stroke = pk[P_KSTOP], pk[P_CSTOP], pk[P_STROKE]
     below = -k * y - c * min(v, 0.0)
     above = -k * (y - stroke) - c * max(v, 0.0)
     return below if y < 0.0 else (above if y > stroke else 0.0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def fast_tanh(x, simd=False):
     """tanh(x) to a few ulp from one ``exp`` (libm's tanh goes through ``expm1``, ~4× the
     cost of ``exp``, and was a tenth of the right-hand side): a Taylor series below
@@ -718,48 +744,48 @@ def fast_tanh(x, simd=False):
     return t if x >= 0.0 else -t
 
 
-@njit(cache=True, inline="always")
-def friction_force_1(v, pk, o=0, s=1, simd=False):
+@njit(cache=True, inline="always", error_model="numpy")
+def friction_force_1(v, pk, simd=False):
     """Seal friction of one piston opposing its velocity (N, same sign as ``v``)."""
-    return pk[o + s * P_CV] * v + pk[o + s * P_FC] * fast_tanh(v / pk[o + s * P_VC], simd)
+    return pk[P_CV] * v + pk[P_FC] * fast_tanh(v / pk[P_VC], simd)
 
 
-@njit(cache=True, inline="always")
-def actuator_force_1(y, v, pa, pb, pk, o=0, s=1, simd=False):
+@njit(cache=True, inline="always", error_model="numpy")
+def actuator_force_1(y, v, pa, pb, pk, simd=False):
     """Net force of one cylinder on its leg (N, + pushes the platform away from the base)."""
     return (
-        pa * pk[o + s * P_AREA_A]
-        - pb * pk[o + s * P_AREA_B]
-        - friction_force_1(v, pk, o, s, simd)
-        + end_stop_force_1(y, v, pk, o, s)
+        pa * pk[P_AREA_A]
+        - pb * pk[P_AREA_B]
+        - friction_force_1(v, pk, simd)
+        + end_stop_force_1(y, v, pk)
     )
 
 
-@njit(cache=True, inline="always")
-def supply_pressure_rate(p_s, draw, pk, o=0, s=1):
+@njit(cache=True, inline="always", error_model="numpy")
+def supply_pressure_rate(p_s, draw, pk):
     """ṗ_S (Pa/s) of the supply: pump flow minus the valves' draw, over the accumulator.
 
     ``draw`` is the total flow the six valves take from the supply (m³/s, their Q_P).  The
     pressure-compensated pump delivers ``Q_pump · clip((p_set − p_S) / Δp_reg, 0, 1)``;
     above the relief setting the supply relief opens.  Zero with an ideal supply.
     """
-    frac = (pk[o + s * P_SUPPLY] - p_s) / pk[o + s * P_DPREG]
+    frac = (pk[P_SUPPLY] - p_s) / pk[P_DPREG]
     frac = min(max(frac, 0.0), 1.0)
-    rate = (pk[o + s * P_QPUMP] * frac - draw - relief_flow(p_s, pk, o, s)) / pk[o + s * P_CSUP]
-    return 0.0 if pk[o + s * P_IDEAL] > 0.5 else rate
+    rate = (pk[P_QPUMP] * frac - draw - relief_flow(p_s, pk)) / pk[P_CSUP]
+    return 0.0 if pk[P_IDEAL] > 0.5 else rate
 
 
-@njit(cache=True, inline="always")
-def cylinder_rates(y, v, spool, spool_rate, pa, pb, pd, ps, current_ma, pk, o=0, s=1, simd=False):
+@njit(cache=True, inline="always", error_model="numpy")
+def cylinder_rates(y, v, spool, spool_rate, pa, pb, pd, ps, current_ma, pk, simd=False):
     """One cylinder and its valve, composed from the laws above: (F (N), Q_P (m³/s), ẋ, ẍ,
     ṗ_A, ṗ_B, ṗ_d) at piston displacement ``y`` (m) and velocity ``v`` (m/s), spool
     ``spool`` and its rate, chamber pressures ``pa, pb``, damping state ``pd``, supply
     ``ps`` (Pa) and coil current ``current_ma``: what the right-hand side needs of it."""
-    force = actuator_force_1(y, v, pa, pb, pk, o, s, simd)
-    qa, qb, qp = valve_flow_1(spool, pa, pb, ps, pk, o, s)
-    qd, dpd = damping_flow_1(pa, pb, pd, pk, o, s)
-    dpa, dpb = pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk, o, s, simd)
-    dx, dxd = spool_rates_1(spool, spool_rate, current_ma, pk, o, s)
+    force = actuator_force_1(y, v, pa, pb, pk, simd)
+    qa, qb, qp = valve_flow_1(spool, pa, pb, ps, pk)
+    qd, dpd = damping_flow_1(pa, pb, pd, pk)
+    dpa, dpb = pressure_rates_1(y, v, pa, pb, qa, qb, qd, pk, simd)
+    dx, dxd = spool_rates_1(spool, spool_rate, current_ma, pk)
     return force, qp, dx, dxd, dpa, dpb, dpd
 
 

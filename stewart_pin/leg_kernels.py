@@ -91,7 +91,7 @@ def packed_legs(geometry: Geometry, inertia: Inertia) -> np.ndarray:
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rotation_entries_trig(cf, sf, cg, sg, ct, st):
     """The nine entries (row-major) of R = Rz(θ) Ry(γ) Rx(φ) from the cosines and sines of
     φ, γ, θ: the platform's orientation, for every kernel that needs it."""
@@ -108,7 +108,7 @@ def rotation_entries_trig(cf, sf, cg, sg, ct, st):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def rotation_entries(phi, gam, the):
     """:func:`rotation_entries_trig` of the angles φ, γ, θ (rad), as scalars (no allocation)."""
     return rotation_entries_trig(
@@ -116,7 +116,7 @@ def rotation_entries(phi, gam, the):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def leg_vector(x, y, z, r, px, py, pz, bx, by, bz):
     """One leg at the pose: (arm R p (3), leg s = t + R p − b (3), its length ‖s‖), m.
 
@@ -133,7 +133,7 @@ def leg_vector(x, y, z, r, px, py, pz, bx, by, bz):
     return ax, ay, az, lx, ly, lz, math.sqrt(lx * lx + ly * ly + lz * lz)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def leg_jacobian_row(ax, ay, az, lx, ly, lz, length):
     """The leg's row of the Jacobian ΔL̇ = J (v, ω): (u, R p × u), u = s / ‖s‖, from
     :func:`leg_vector`'s arm, leg and length."""
@@ -141,7 +141,7 @@ def leg_jacobian_row(ax, ay, az, lx, ly, lz, length):
     return ux, uy, uz, ay * uz - az * uy, az * ux - ax * uz, ax * uy - ay * ux
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 

@@ -158,7 +158,7 @@ def legs_into(state, base, plat, leg0, dl):
         dl[i] = length - leg0[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def add_platform(r, wx, wy, wz, pp, po, ps, m, mo, h, ho, s):
     """The rigid platform's ``M_p`` added to ``m`` and its ``h_p`` subtracted from ``h``.
 
@@ -240,7 +240,7 @@ def platform_dynamics(pose, twist, plat_params):
     return m.reshape(6, 6), -h
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def pose_rates(wx, wy, wz, ct, st, cg, sg):
     """(φ̇, γ̇, θ̇) of the angular velocity ω (base frame, rad/s): the inverse of
     ω = E(φ, γ, θ) · (φ̇, γ̇, θ̇), from the cosines and sines of θ and γ."""
@@ -248,7 +248,7 @@ def pose_rates(wx, wy, wz, ct, st, cg, sg):
     return phid, -st * wx + ct * wy, wz + sg * phid
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rotation_at(g, first, nl):
     """The rotation's nine entries stored from row ``first`` of ``g``, ``nl`` apart."""
     return (
@@ -257,7 +257,14 @@ def _rotation_at(g, first, nl):
     )  # fmt: skip
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
+def _lane_params(g, first, nl):
+    """The packed actuator parameters stored from row ``first`` of ``g``, ``nl`` apart, as a
+    tuple (the laws read ``pk[P_X]`` of an array or of this)."""
+    return (g[first], g[first + nl], g[first + 2 * nl], g[first + 3 * nl], g[first + 4 * nl], g[first + 5 * nl], g[first + 6 * nl], g[first + 7 * nl], g[first + 8 * nl], g[first + 9 * nl], g[first + 10 * nl], g[first + 11 * nl], g[first + 12 * nl], g[first + 13 * nl], g[first + 14 * nl], g[first + 15 * nl], g[first + 16 * nl], g[first + 17 * nl], g[first + 18 * nl], g[first + 19 * nl], g[first + 20 * nl], g[first + 21 * nl], g[first + 22 * nl], g[first + 23 * nl], g[first + 24 * nl], g[first + 25 * nl], g[first + 26 * nl], g[first + 27 * nl], g[first + 28 * nl], g[first + 29 * nl], g[first + 30 * nl], g[first + 31 * nl], g[first + 32 * nl])  # fmt: skip
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def _cholesky_lanes(o, nl):
     """Solve ``M a = w`` for ``nl`` plants in lockstep: ``M`` at rows ``OM`` (overwritten by
     its Cholesky factor with the reciprocals of the diagonal: one division per column),
@@ -296,7 +303,7 @@ def _cholesky_lanes(o, nl):
             o[(OW + r) * nl + j] *= o[(OM + 7 * r) * nl + j]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _rhs_lanes(g, o, nl, use_platform, simd):
     """The 43 rates of ``nl`` plants, plant-minor: inputs in ``g`` (G_ROWS · nl), the
     rates into ``o`` (O_ROWS · nl, rows from ``OD``) with row ``OK``.
@@ -340,7 +347,7 @@ def _rhs_lanes(g, o, nl, use_platform, simd):
                 length - g[(G0 + i) * nl + j], v,
                 g[(GX + 12 + i) * nl + j], g[(GX + 18 + i) * nl + j],
                 g[(GX + 24 + i) * nl + j], g[(GX + 30 + i) * nl + j], g[(GX + 36 + i) * nl + j],
-                g[(GX + 42) * nl + j], g[(GC + i) * nl + j], g, GP * nl + j, nl, simd,
+                g[(GX + 42) * nl + j], g[(GC + i) * nl + j], _lane_params(g, GP * nl + j, nl), simd,
             )  # fmt: skip
             o[OW * nl + j] += ux * force  # J_legᵀ F
             o[(OW + 1) * nl + j] += uy * force
@@ -356,7 +363,7 @@ def _rhs_lanes(g, o, nl, use_platform, simd):
             o[(OD + 36 + i) * nl + j] = dpd
     for j in range(nl):
         o[(OD + 42) * nl + j] = supply_pressure_rate(
-            g[(GX + 42) * nl + j], o[ODR * nl + j], g, GP * nl + j, nl
+            g[(GX + 42) * nl + j], o[ODR * nl + j], _lane_params(g, GP * nl + j, nl)
         )
     for a in range(36):
         for j in range(nl):
@@ -397,7 +404,7 @@ def rhs_batch(g, o):
     _rhs_lanes(g, o, NL, True, True)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _put_plant(gc, jj, nl, pk, base, plat, leg0, pp):
     """Plant parameters into lane ``jj`` of a chunk ``gc`` of the right-hand side's input."""
     for a in range(pk.shape[0]):
@@ -411,7 +418,7 @@ def _put_plant(gc, jj, nl, pk, base, plat, leg0, pp):
         gc[(GPP + a) * nl + jj] = pp[a]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _put_legs(gc, jj, nl, m_extra, h_extra):
     """The legs' share ΔM (6, 6), Δh (6,) into lane ``jj`` of a chunk ``gc``."""
     for a in range(6):
@@ -468,7 +475,7 @@ def outputs(states, currents, pk, base, plat, leg0):
     return dl, dlr, force, qa, qb, stop
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def sample_controller(
     state, pid, gains, ref, block, pid_every, period, tau, limit, mode, ff_table, ck, dl
 ):
@@ -568,7 +575,7 @@ def _rk4(x, h, lanes, g, o, k, tmp, okc, nl, simd):
                 x[a, j] = tmp[a]
             for i in range(6):  # the spools' mechanical stops (inelastic)
                 x[12 + i, j], x[18 + i, j] = spool_stop_1(
-                    x[12 + i, j], x[18 + i, j], gc, GP * nl + jj, nl
+                    x[12 + i, j], x[18 + i, j], _lane_params(gc, GP * nl + jj, nl)
                 )
 
 
