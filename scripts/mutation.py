@@ -72,7 +72,13 @@ class Target:
 TWINS = "tests/test_kernel_twins.py"
 TARGETS: dict[str, Target] = {
     "stewart_pin/hydraulics.py": Target(
-        ("tests/test_hydraulics.py", "tests/test_plant_hand.py", TWINS), numba=True
+        (
+            "tests/test_hydraulics.py",
+            "tests/test_plant_hand.py",
+            TWINS,
+            "tests/test_batch_kernels.py::test_vexp_is_libms_exp_to_2_ulp",  # the batch's exp
+        ),
+        numba=True,
     ),
     "stewart_pin/sim_kernels.py": Target(
         (TWINS, "tests/test_pid_wiring.py", "tests/test_plant_hand.py"), numba=True
