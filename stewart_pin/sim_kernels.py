@@ -524,12 +524,14 @@ def sample_controller(
 
 
 @njit(cache=True, error_model="numpy")
-def _rk4(x, h, lanes, g, o, k, tmp, okc, nl, simd):
+def _rk4(x, h, lanes, g, o, tmp, nl, simd):
     """One RK4 step of ``h`` for the plants with ``lanes[j]`` (the others untouched), the
     spools' stops applied; clears ``lanes[j]`` where the step went non-finite (that
-    plant's state is left as it was).  ``x`` (43, plants) plant-minor; ``g``, ``o`` the
-    right-hand side's arrays by chunk of ``nl`` plants; ``k`` (4, 43 · nl), ``tmp`` (43,)
-    and ``okc`` (nl,) scratch.  Chunks without a stepping plant are skipped."""
+    plant's state is left as it was).  By chunk ``c`` of ``nl`` plants: ``x[c]`` the
+    states (43 · nl, plant-minor), ``g[c]`` the right-hand side's input, ``o[c, s]`` its
+    output at stage ``s``; ``tmp`` (43,) scratch.  Chunks without a stepping plant are
+    skipped."""
+    n_q = N_STATE * nl
     for c in range(g.shape[0]):
         j0 = c * nl
         stepping = False
@@ -537,45 +539,41 @@ def _rk4(x, h, lanes, g, o, k, tmp, okc, nl, simd):
             stepping = stepping or lanes[j0 + jj]
         if not stepping:
             continue
-        gc, oc = g[c], o[c]
-        for jj in range(nl):
-            okc[jj] = 1.0
+        gc, xc = g[c], x[c]
         # k1 = f(x), k2 = f(x + h/2 k1), k3 = f(x + h/2 k2), k4 = f(x + h k3)
         for stage in range(4):
-            w = h if stage == 3 else 0.5 * h
-            for a in range(N_STATE):
-                for jj in range(nl):
-                    xa = x[a, j0 + jj]
-                    gc[(GX + a) * nl + jj] = (
-                        xa if stage == 0 else xa + w * k[stage - 1, a * nl + jj]
-                    )
-            if simd:
-                rhs_batch(gc, oc)
+            if stage == 0:
+                for q in range(n_q):
+                    gc[GX * nl + q] = xc[q]
             else:
-                _rhs_one(gc, oc, True)
-            for a in range(N_STATE):
-                for jj in range(nl):
-                    k[stage, a * nl + jj] = oc[(OD + a) * nl + jj]
-            for jj in range(nl):
-                okc[jj] *= oc[OK * nl + jj]
+                w = h if stage == 3 else 0.5 * h
+                kp = o[c, stage - 1]
+                for q in range(n_q):
+                    gc[GX * nl + q] = xc[q] + w * kp[OD * nl + q]
+            if simd:
+                rhs_batch(gc, o[c, stage])
+            else:
+                _rhs_one(gc, o[c, stage], True)
+        k1, k2, k3, k4 = o[c, 0], o[c, 1], o[c, 2], o[c, 3]
         for jj in range(nl):
-            j = j0 + jj
-            if not lanes[j]:
+            if not lanes[j0 + jj]:
                 continue
-            finite = okc[jj] > 0.0
+            ok = OK * nl + jj
+            finite = k1[ok] * k2[ok] * k3[ok] * k4[ok] > 0.0
             for a in range(N_STATE):
-                i = a * nl + jj
-                tmp[a] = x[a, j] + h / 6.0 * (k[0, i] + 2.0 * k[1, i] + 2.0 * k[2, i] + k[3, i])
+                i = (OD + a) * nl + jj
+                tmp[a] = xc[a * nl + jj] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
                 if not math.isfinite(tmp[a]):
                     finite = False
             if not finite:
-                lanes[j] = False
+                lanes[j0 + jj] = False
                 continue
             for a in range(N_STATE):
-                x[a, j] = tmp[a]
+                xc[a * nl + jj] = tmp[a]
+            par = _lane_params(gc, GP * nl + jj, nl)
             for i in range(6):  # the spools' mechanical stops (inelastic)
-                x[12 + i, j], x[18 + i, j] = spool_stop_1(
-                    x[12 + i, j], x[18 + i, j], _lane_params(gc, GP * nl + jj, nl)
+                xc[(12 + i) * nl + jj], xc[(18 + i) * nl + jj] = spool_stop_1(
+                    xc[(12 + i) * nl + jj], xc[(18 + i) * nl + jj], par
                 )
 
 
@@ -617,8 +615,8 @@ def advance_plants(
     # the plant-minor inputs and outputs of the right-hand side, parameters filled once;
     # padding lanes copy plant 0 (computed, never committed)
     g = np.zeros((chunks, G_ROWS * nl))
-    o = np.zeros((chunks, O_ROWS * nl))
-    x = np.empty((N_STATE, npad))
+    o = np.zeros((chunks, 4, O_ROWS * nl))  # its outputs at the four stages
+    x = np.empty((chunks, N_STATE * nl))  # the states, chunk by chunk, plant-minor
     live = np.zeros(npad, np.bool_)
     for jp in range(npad):
         j = jp if jp < n else 0
@@ -627,10 +625,8 @@ def advance_plants(
         _put_legs(gc, jj, nl, m_extra[j], h_extra[j])
         live[jp] = jp < n and active[j]
         for a in range(N_STATE):
-            x[a, jp] = states[j, a]
-    k = np.empty((4, N_STATE * nl))
+            x[jp // nl, a * nl + jj] = states[j, a]
     tmp = np.empty(N_STATE)
-    okc = np.empty(nl)
     fine = np.zeros(npad, np.bool_)
     lanes = np.zeros(npad, np.bool_)
     dlb = np.empty((n, 6))  # ΔL of each plant's current pose (m)
@@ -646,7 +642,7 @@ def advance_plants(
             if not live[j]:
                 continue
             for a in range(N_STATE):
-                states[j, a] = x[a, j]
+                states[j, a] = x[j // nl, a * nl + j % nl]
             block = block0s[j] + b
             if mech_every > 0 and block % mech_every == 0:
                 if not leg_dynamics_into(
@@ -681,7 +677,7 @@ def advance_plants(
         for s in range(n_sub):
             for j in range(npad):
                 lanes[j] = live[j] and not fine[j]
-            _rk4(x, dt, lanes, g, o, k, tmp, okc, nl, simd)
+            _rk4(x, dt, lanes, g, o, tmp, nl, simd)
             for j in range(n):
                 if live[j] and not fine[j] and not lanes[j]:
                     status[j] = STATUS_NON_FINITE
@@ -690,7 +686,7 @@ def advance_plants(
                 for _r in range(refine):
                     for j in range(npad):
                         lanes[j] = live[j] and fine[j]
-                    _rk4(x, dt / refine, lanes, g, o, k, tmp, okc, nl, simd)
+                    _rk4(x, dt / refine, lanes, g, o, tmp, nl, simd)
                     for j in range(n):
                         if live[j] and fine[j] and not lanes[j]:
                             status[j] = STATUS_NON_FINITE
@@ -700,7 +696,7 @@ def advance_plants(
                     continue
                 done[j] += 1
                 for a in range(6):  # the pose is all legs_into reads
-                    states[j, a] = x[a, j]
+                    states[j, a] = x[j // nl, a * nl + j % nl]
                 legs_into(states[j], base[j], plat[j], leg0[j], dlb[j])
                 step = (block0s[j] + b) * n_sub + s + 1  # global substep number
                 for i in range(6):
@@ -712,7 +708,7 @@ def advance_plants(
                         diag[j, 2] = step
                 if j == 0 and step % rec_every == 0 and row < out_states.shape[0]:
                     for a in range(N_STATE):
-                        out_states[row, a] = x[a, 0]
+                        out_states[row, a] = x[0, a * nl]
                     for i in range(6):
                         out_currents[row, i] = pids[0, 3, i]
                     row += 1
@@ -728,7 +724,7 @@ def advance_plants(
         if not active[j]:
             continue
         for a in range(N_STATE):
-            states[j, a] = x[a, j]
+            states[j, a] = x[j // nl, a * nl + j % nl]
         legs_into(states[j], base[j], plat[j], leg0[j], dl[j])
     return row
 
