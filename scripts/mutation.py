@@ -81,7 +81,14 @@ TARGETS: dict[str, Target] = {
         numba=True,
     ),
     "stewart_pin/sim_kernels.py": Target(
-        (TWINS, "tests/test_pid_wiring.py", "tests/test_plant_hand.py"), numba=True
+        (
+            TWINS,
+            "tests/test_pid_wiring.py",
+            "tests/test_plant_hand.py",
+            # the many-plant right-hand side is compiled here too
+            "tests/test_batch_kernels.py::test_rhs_batch_equals_the_scalar_right_hand_side_plant_by_plant",
+        ),
+        numba=True,
     ),
     "stewart_pin/simulator.py": Target(
         (

@@ -453,6 +453,24 @@ _N_PACKED = 33
 # requires); ``simd=False`` libm's ``exp`` and any polytropic index.
 
 
+_EXP_TAYLOR = (
+    2.08767569878681e-09,
+    2.505210838544172e-08,
+    2.755731922398589e-07,
+    2.7557319223985893e-06,
+    2.48015873015873e-05,
+    0.0001984126984126984,
+    0.001388888888888889,
+    0.008333333333333333,
+    0.041666666666666664,
+    0.16666666666666666,
+    0.5,
+    1.0,
+    1.0,
+)
+"""1/12! … 1/0!: the Horner coefficients of :func:`vexp` after its leading 1/13!."""
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def vexp(x):
     """exp(x) without a call (so that a loop over plants vectorises): ``x = k ln 2 + r``
@@ -462,61 +480,17 @@ def vexp(x):
     x = min(max(x, -708.0), 709.0)
     k = math.floor(x * 1.4426950408889634 + 0.5)
     r = (x - k * 0.6931471803691238) - k * 1.9082149292705877e-10
-    p = 1.6059043836821613e-10
-    p = p * r + 2.08767569878681e-09
-    p = p * r + 2.505210838544172e-08
-    p = p * r + 2.755731922398589e-07
-    p = p * r + 2.7557319223985893e-06
-    p = p * r + 2.48015873015873e-05
-    p = p * r + 0.0001984126984126984
-    p = p * r + 0.001388888888888889
-    p = p * r + 0.008333333333333333
-    p = p * r + 0.041666666666666664
-    p = p * r + 0.16666666666666666
-    p = p * r + 0.5
-    p = p * r + 1.0
-    p = p * r + 1.0
+    p = 1.6059043836821613e-10  # 1/13!, then Horner down to 1/0!
+    for c in _EXP_TAYLOR:  # a tuple of constants: unrolled by the compiler
+        p = p * r + c
     a = abs(k)
     two = 2.0 if k >= 0.0 else 0.5
     s = 1.0
-    # ten binary digits of |k| <= 1023, unrolled (a loop here stops the vectoriser)
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    half = math.floor(a * 0.5)
-    s = s * two if a - 2.0 * half > 0.5 else s
-    two *= two
-    a = half
-    s = s * two if a > 0.5 else s
+    for _ in range(10):  # the ten binary digits of |k| <= 1023, lowest first
+        half = math.floor(a * 0.5)
+        s = s * two if a - 2.0 * half > 0.5 else s
+        two *= two
+        a = half
     return p * s
 
 

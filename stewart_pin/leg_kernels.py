@@ -52,6 +52,7 @@ __all__ = [
     "rotation_entries",
     "rotation_entries_trig",
     "leg_vector",
+    "hinge_leg",
     "leg_jacobian_row",
 ]
 
@@ -134,6 +135,14 @@ def leg_vector(x, y, z, r, px, py, pz, bx, by, bz):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
+def hinge_leg(x, y, z, r, base, plat, i):
+    """:func:`leg_vector` of leg ``i`` from the hinge arrays ``base`` and ``plat`` (6, 3)."""
+    return leg_vector(
+        x, y, z, r, plat[i, 0], plat[i, 1], plat[i, 2], base[i, 0], base[i, 1], base[i, 2]
+    )
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def leg_jacobian_row(ax, ay, az, lx, ly, lz, length):
     """The leg's row of the Jacobian ΔL̇ = J (v, ω): (u, R p × u), u = s / ‖s‖, from
     :func:`leg_vector`'s arm, leg and length."""
@@ -179,10 +188,7 @@ def leg_dynamics_into(pose, twist, base, plat, lp, m_out, h_out):
     fu_sum = np.zeros(3)
     for i in range(6):
         # hinge, leg direction and the hinge's velocity and bias acceleration
-        rx, ry, rz, sx, sy, sz, ell = leg_vector(
-            pose[0], pose[1], pose[2], rot, plat[i, 0], plat[i, 1], plat[i, 2],
-            base[i, 0], base[i, 1], base[i, 2],
-        )  # fmt: skip
+        rx, ry, rz, sx, sy, sz, ell = hinge_leg(pose[0], pose[1], pose[2], rot, base, plat, i)
         if not ell > 1e-9:
             return False
         u[0], u[1], u[2] = sx / ell, sy / ell, sz / ell

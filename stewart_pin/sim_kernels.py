@@ -59,6 +59,7 @@ from stewart_pin.hydraulics import (
     valve_flows,
 )
 from stewart_pin.leg_kernels import (
+    hinge_leg,
     leg_dynamics_into,
     leg_jacobian_row,
     leg_vector,
@@ -135,10 +136,7 @@ def legs(pose, twist, base, plat, leg0):
     jac = np.empty((6, 6))
     dl = np.empty(6)
     for i in range(6):
-        ax, ay, az, lx, ly, lz, length = leg_vector(
-            pose[0], pose[1], pose[2], r, plat[i, 0], plat[i, 1], plat[i, 2],
-            base[i, 0], base[i, 1], base[i, 2],
-        )  # fmt: skip
+        ax, ay, az, lx, ly, lz, length = hinge_leg(pose[0], pose[1], pose[2], r, base, plat, i)
         jac[i, 0], jac[i, 1], jac[i, 2], jac[i, 3], jac[i, 4], jac[i, 5] = leg_jacobian_row(
             ax, ay, az, lx, ly, lz, length
         )
@@ -151,11 +149,7 @@ def legs_into(state, base, plat, leg0, dl):
     """Piston displacements ΔL (m) of the pose in ``state[0:6]``, written into ``dl``."""
     r = rotation_entries(state[3], state[4], state[5])
     for i in range(6):
-        length = leg_vector(
-            state[0], state[1], state[2], r, plat[i, 0], plat[i, 1], plat[i, 2],
-            base[i, 0], base[i, 1], base[i, 2],
-        )[6]  # fmt: skip
-        dl[i] = length - leg0[i]
+        dl[i] = hinge_leg(state[0], state[1], state[2], r, base, plat, i)[6] - leg0[i]
 
 
 @njit(cache=True, inline="always", error_model="numpy")
