@@ -191,7 +191,7 @@ def _cholesky(n, m0):
 @njit(cache=True)
 def _whole(n, g, o):
     acc = 0.0
-    for k in range(n):
+    for _ in range(n):
         g[K.GX] += 1e-12
         K._rhs_one(g, o, True)
         acc += o[K.OD + 7]
@@ -238,7 +238,9 @@ def main(args: Args) -> None:
     _whole(10, g, o)
     whole = min(_cpu(_whole, args.n, g, o) for _ in range(args.repeat)) / args.n * 1e9
     print(f"{'sum of the laws':40s} {total:7.1f} {total_bound:9.1f} {total / total_bound:6.2f}")
-    print(f"{'whole right-hand side (_rhs_one)':40s} {whole:7.1f} {total_bound:9.1f} {whole / total_bound:6.2f}")
+    print(
+        f"{'whole right-hand side (_rhs_one)':40s} {whole:7.1f} {total_bound:9.1f} {whole / total_bound:6.2f}"
+    )
     assert math.isfinite(o[K.OD + 7])
 
 

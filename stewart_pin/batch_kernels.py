@@ -24,6 +24,8 @@ single plant's at general states, and the vector env to N single envs (1e-12,
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from stewart_pin import hydraulics as H
@@ -61,8 +63,9 @@ def batchable(pk: np.ndarray) -> bool:
     return bool(np.all(pk[:, H.P_NPOLY] == 1.0))
 
 
-def advance_many_batched(*args) -> None:
+def advance_many_batched(*args: Any) -> None:
     """:func:`stewart_pin.step_kernels.advance_many_refreshed` (same arguments and outputs)
     with the RK4 substeps of all plants in lockstep, ``NL`` at a time, vectorised across
     plants."""
-    advance_many_refreshed(*args, True)
+    kernel: Any = advance_many_refreshed  # a numba dispatcher: its signature is the function's
+    kernel(*args, True)
