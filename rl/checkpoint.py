@@ -13,6 +13,8 @@ from __future__ import annotations
 import copy
 import hashlib
 import io
+import math
+import numbers
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -289,14 +291,56 @@ def check_payload(payload: Any, path: str | Path = "<checkpoint>") -> None:
                 else "no actor to act with"
             )
         )
-    counters = payload["agent"].get("counters")
-    if not isinstance(counters, dict) or not all(
-        isinstance(counters.get(k), int)
-        and not isinstance(counters.get(k), bool)
-        and counters[k] >= 0
-        for k in _COUNTERS
-    ):
+    state = payload["agent"]
+    counters = state.get("counters")
+    if not isinstance(counters, dict):
         raise CheckpointError(
-            f"checkpoint {path}: agent counters {counters!r} must hold integers >= 0 "
-            f"for {list(_COUNTERS)}"
+            f"checkpoint {path}: agent counters {counters!r} must be a dict of "
+            f"{list(_COUNTERS)}"
+        )
+    for key in _COUNTERS:
+        _check_count(path, f"agent counter {key!r}", counters.get(key), 0)
+    if payload["kind"] == "agent":
+        sigma = state["noise"].get("sigma") if isinstance(state["noise"], dict) else None
+        if not _finite_at_least(sigma, 0.0):
+            raise CheckpointError(
+                f"checkpoint {path}: exploration noise sigma = {sigma!r} must be finite and >= 0"
+            )
+        if "buffer" in state:
+            _check_buffer(path, state["buffer"])
+
+
+def _finite_at_least(value: Any, low: float) -> bool:
+    return (
+        isinstance(value, int | float)
+        and not isinstance(value, bool)
+        and math.isfinite(value)
+        and value >= low
+    )
+
+
+def _check_count(
+    path: str | Path, what: str, value: Any, low: int, high: int | None = None
+) -> None:
+    """CheckpointError unless ``value`` is an integer in [low, high] (no upper bound: None)."""
+    ok = isinstance(value, numbers.Integral) and not isinstance(value, bool)
+    if ok and value >= low and (high is None or value <= high):
+        return
+    limit = f">= {low}" if high is None else f"in [{low}, {high}]"
+    raise CheckpointError(f"checkpoint {path}: {what} = {value!r} must be an integer {limit}")
+
+
+def _check_buffer(path: str | Path, buffer: Any) -> None:
+    """The replay buffer's capacity, fill and write position are consistent counters."""
+    if not isinstance(buffer, dict):
+        raise CheckpointError(f"checkpoint {path}: the replay buffer is not a dict")
+    capacity = buffer.get("capacity")
+    _check_count(path, "replay capacity", capacity, 1)
+    _check_count(path, "replay size", buffer.get("size"), 0, capacity)
+    _check_count(path, "replay position", buffer.get("position"), 0, capacity - 1)
+    top = buffer.get("max_priority", 1.0)
+    if not (_finite_at_least(top, 0.0) and top > 0):
+        raise CheckpointError(
+            f"checkpoint {path}: replay max_priority = {top!r} must be "
+            "finite and > 0"
         )

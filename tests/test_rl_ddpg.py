@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from rl.checkpoint import CheckpointError, load, load_agent, save_agent, save_policy
+from rl.checkpoint import CheckpointError, load, load_agent, save, save_agent, save_policy
 from rl.ddpg import DDPG, DDPGConfig, learn, run_episode, unfused_update
 from rl.noise import GaussianNoise, NoiseConfig, OrnsteinUhlenbeckNoise, OUNoiseConfig
 
@@ -194,6 +194,65 @@ def test_checkpoint_from_other_env_is_a_clear_error(tmp_path):
     wider = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
     with pytest.raises(CheckpointError, match="observation_space"):
         load_agent(tmp_path / "ckpt.pt", "LinearTarget", wider, env.action_space)
+
+
+def _tampered(tmp_path, kind, edit):
+    """A checkpoint (``kind`` "agent" or "policy") whose payload ``edit`` changed in
+    place, re-saved with a valid checksum: only the schema check can refuse it."""
+    env = LinearTarget()
+    agent = DDPG(env.observation_space, env.action_space, SMALL)
+    learn(env, agent, 2, seed=0)
+    path = tmp_path / f"{kind}.pt"
+    (save_agent if kind == "agent" else save_policy)(path, agent, env_id="LinearTarget")
+    payload = load(path)
+    edit(payload)
+    save(path, payload)
+    return path, env
+
+
+def _set(*keys_and_value):
+    *keys, value = keys_and_value
+
+    def edit(payload):
+        d = payload
+        for k in keys[:-1]:
+            d = d[k]
+        d[keys[-1]] = value
+
+    return edit
+
+
+@pytest.mark.parametrize("kind", ["agent", "policy"])
+@pytest.mark.parametrize("counter", ["global_step", "updates", "episodes"])
+def test_checkpoint_with_negative_counters_is_refused(tmp_path, kind, counter):
+    path, env = _tampered(tmp_path, kind, _set("agent", "counters", counter, -3))
+    with pytest.raises(CheckpointError, match=rf"agent counter '{counter}' = -3 must be an integer >= 0"):
+        load_agent(path, "LinearTarget", env.observation_space, env.action_space)
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (_set("agent", "counters", "episodes", 2.5), r"'episodes' = 2.5 must be an integer"),
+        (_set("agent", "counters", "updates", True), r"'updates' = True must be an integer"),
+        (_set("agent", "counters", None), r"counters None must be a dict"),
+        (_set("agent", "buffer", "size", -1), r"replay size = -1 must be an integer in \[0, "),
+        (_set("agent", "buffer", "size", 10**9), r"replay size = 1000000000 must be an integer in"),
+        (_set("agent", "buffer", "position", -2), r"replay position = -2 must be an integer in"),
+        (_set("agent", "buffer", "capacity", 0), r"replay capacity = 0 must be an integer >= 1"),
+        (_set("agent", "noise", "sigma", float("nan")), r"noise sigma = nan must be finite"),
+        (_set("agent", "noise", "sigma", -1.0), r"noise sigma = -1.0 must be finite and >= 0"),
+        (lambda p: p["agent"].pop("critic"), r"lacks the learner state \['critic'\]"),
+        (lambda p: p["agent"].pop("actor"), r"lacks the learner state \['actor'\]"),
+    ],
+)
+def test_checkpoint_with_inconsistent_learner_state_is_refused(tmp_path, edit, message):
+    """Counters, the replay buffer's fill and position and the noise scale are checked
+    before anything is loaded, each refusal one line naming the value and its limit."""
+    path, env = _tampered(tmp_path, "agent", edit)
+    with pytest.raises(CheckpointError, match=message) as info:
+        load_agent(path, "LinearTarget", env.observation_space, env.action_space)
+    assert "\n" not in str(info.value) and str(path) in str(info.value)
 
 
 def test_deterministic_rollout_does_not_store_or_explore():

@@ -10,8 +10,11 @@ from gymnasium.vector import AutoresetMode
 import rl  # noqa: F401  (registers the envs)
 from rl.env import ENV_ID, TASK_IDS
 from rl.vector_env import StewartPIDVectorEnv
+from stewart_pin import kinematics
 from stewart_pin.hydraulics import ActuatorParams
+from stewart_pin.params import Geometry
 from stewart_pin.simulator import SimulatorConfig
+from stewart_pin.trajectories import Sine, Trajectory
 
 # four plants that differ in case, start, seed, reward weights, stroke limits, plant
 # parameters and episode length; plant 2 terminates (narrow stroke), plant 3 is truncated
@@ -317,3 +320,46 @@ def test_scalar_batch_path_equals_single_envs():
         np.testing.assert_allclose(obs, np.stack([s[0] for s in steps]), rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(reward, [s[1] for s in steps], rtol=1e-12, atol=1e-9)
         _assert_infos_equal(vinfo, [s[4] for s in steps])
+
+
+def _leg_6_alone(amplitude_m: float = 0.02) -> Trajectory:
+    """A sine of the pose that moves cylinder 6 alone (the others by < 0.3 mm): the pose
+    direction ``(∂ΔL/∂pose)⁻¹ e_6`` at mid stroke (central differences)."""
+    geometry = Geometry()
+    mid = kinematics.mid_stroke_pose(geometry)
+    jac = np.empty((6, 6))
+    for c in range(6):
+        d = np.zeros(6)
+        d[c] = 1e-6
+        up = kinematics.inverse_kinematics(mid + d, geometry)
+        jac[:, c] = (up - kinematics.inverse_kinematics(mid - d, geometry)) / 2e-6
+    amplitude = np.linalg.solve(jac, np.eye(6)[5]) * amplitude_m
+    sine = Sine(amplitude=tuple(amplitude), frequency_rad_s=(np.pi,) * 6)
+    return Trajectory(
+        components=(sine,), duration_s=2.0, rise_s=0.0, motion_start_s=0.0, name="leg 6 alone"
+    )
+
+
+@pytest.mark.parametrize("simd", [True, False])
+def test_cylinder_6_alone_leaving_its_stroke_terminates_like_the_single_env(simd):
+    """Only cylinder 6 crosses the upper stroke limit (10 mm above its start): the vector
+    env terminates that plant at the single env's step, with the same failure, and leaves
+    the plant beside it (a wide stroke) running."""
+    trajectory = _leg_6_alone()
+    hi = float(trajectory.delta_l(0.0)[5]) + 0.01
+    narrow = {"trajectory": trajectory, "stroke_limits_m": (0.0, hi)}
+    plants = [narrow, {"trajectory": trajectory}]
+    single = gym.make(ENV_ID, **narrow).unwrapped
+    single.reset(seed=0)
+    venv = StewartPIDVectorEnv(2, env_kwargs=plants, simd=simd)
+    venv.reset(seed=0)
+    zero = np.zeros(18, np.float32)
+    for step in range(60):
+        _, _, term, _, info = single.step(zero)
+        _, _, vterm, _, vinfo = venv.step(np.stack([zero, zero]))
+        assert vterm[0] == term, f"step {step}: vector env {vterm[0]}, single env {term}"
+        if term:
+            break
+    assert term and not vterm[1], "cylinder 6 never left the narrow stroke"
+    assert vinfo["failure"][0] == info["failure"]
+    assert info["failure"].count("cylinder") == 1 and "cylinder 6 at" in info["failure"]
