@@ -347,7 +347,7 @@ REMEMBERED_ROLLOUTS = 64
 
 @functools.lru_cache(maxsize=1)
 def _policy_fingerprint() -> str:
-    """:func:`_code_fingerprint` and what a policy's actions depend on besides its file:
+    """``_code_fingerprint`` and what a policy's actions depend on besides its file:
     the networks' code (``rl/ddpg.py``, ``rl/checkpoint.py``) and PyTorch's version."""
     import torch
 
@@ -363,7 +363,7 @@ def rollout_digest(env_kwargs: dict[str, Any], what: str, policy: Path | None = 
     """Digest of one deterministic rollout: the env ``StewartPIDEnv(**env_kwargs)`` (its
     pickle before the first reset: every setting), ``what`` drives it (e.g. the gains, as
     text) and, for a policy, the file's bytes and the networks' code; and the code
-    (:func:`_code_fingerprint`)."""
+    (``_code_fingerprint``)."""
     env = StewartPIDEnv(**env_kwargs)
     h = hashlib.sha256((_policy_fingerprint() if policy else _code_fingerprint()).encode())
     h.update(pickle.dumps(env, protocol=5))

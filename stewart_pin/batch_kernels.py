@@ -5,7 +5,7 @@ Here the batch's states are held plant-minor (``(43, N)``: state slot, then plan
 every right-hand-side evaluation runs over ``NL`` = 16 plants at once in loops the
 compiler vectorises (AVX2 here: 4 plants per instruction).  Nothing here is a second
 copy of the physics: :func:`rhs_batch` is the single plant's right-hand side
-(:func:`stewart_pin.sim_kernels._rhs_lanes`, built from the laws of
+(``stewart_pin.sim_kernels._rhs_lanes``, built from the laws of
 :mod:`stewart_pin.hydraulics` and :mod:`stewart_pin.leg_kernels`) compiled for ``NL``
 plants, with the exponential as :func:`vexp` (a polynomial with exact range reduction,
 no call) and isothermal air; :func:`advance_many_batched` is the one stepping kernel

@@ -633,7 +633,7 @@ def chamber_pressure_rate(p, volume, net_flow, pk, simd=False):
     """ṗ = β_e(p) / V · Q_net (Pa/s) of a chamber of ``volume`` (m³) at gauge pressure ``p``.
 
     :func:`effective_bulk_modulus` over the volume times the flow, with one division more
-    than the mixture's law (:func:`_mixture`)."""
+    than the mixture's law (``_mixture``)."""
     v, compliance = _mixture(p, pk, simd)
     return v * net_flow / (compliance * volume)
 

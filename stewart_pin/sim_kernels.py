@@ -25,7 +25,7 @@ Each law is one scalar, branch-free function: the cylinder and its valve in
 :mod:`stewart_pin.hydraulics` (:func:`~stewart_pin.hydraulics.cylinder_rates` composes
 them), the rotation and the leg geometry in :mod:`stewart_pin.leg_kernels`, the rigid
 platform (:func:`add_platform`) and the pose rates (:func:`pose_rates`) here.
-:func:`_rhs_lanes` composes them into the 43 rates of ``nl`` plants held plant-minor
+``_rhs_lanes`` composes them into the 43 rates of ``nl`` plants held plant-minor
 (row ``r`` of plant ``j`` at ``r · nl + j``, rows ``GX`` …, ``OD`` … below), with the loop
 over plants innermost everywhere.  It is compiled twice: with ``nl = 1`` and libm's
 ``exp`` for one plant (:func:`rhs`, :func:`advance`, the reference path), and with
@@ -387,13 +387,13 @@ def _rhs_lanes(g, o, nl, use_platform, simd):
 
 @njit(cache=True, error_model="numpy")
 def _rhs_one(g, o, use_platform):
-    """:func:`_rhs_lanes` of one plant (libm's exp, any polytropic index)."""
+    """``_rhs_lanes`` of one plant (libm's exp, any polytropic index)."""
     _rhs_lanes(g, o, 1, use_platform, False)
 
 
 @njit(cache=True, error_model="numpy")
 def rhs_batch(g, o):
-    """:func:`_rhs_lanes` of ``NL`` plants at once, vectorised (:func:`vexp`, isothermal
+    """``_rhs_lanes`` of ``NL`` plants at once, vectorised (:func:`vexp`, isothermal
     air): ``g`` (G_ROWS · NL,), ``o`` (O_ROWS · NL,), plant-minor."""
     _rhs_lanes(g, o, NL, True, True)
 

@@ -64,6 +64,11 @@ def _free_port(host: str) -> int:
 class MeshcatServer:
     """A meshcat server subprocess bound to ``host:port``.
 
+    The server process dies with this one: it is started in its own session (a Ctrl-C in
+    the terminal reaches this process, which closes the server in order), asks the kernel
+    for SIGTERM when its parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``), and on every
+    platform also watches its parent's pid and exits within a second of its end.
+
     Parameters
     ----------
     port
@@ -78,10 +83,6 @@ class MeshcatServer:
         Interface of meshcat's ZMQ port, which takes scene commands from anyone who can
         reach it: loopback whatever ``host`` is, unless given.
 
-    The server process dies with this one: it is started in its own session (a Ctrl-C in
-    the terminal reaches this process, which closes the server in order), asks the kernel
-    for SIGTERM when its parent dies (Linux ``prctl(PR_SET_PDEATHSIG)``), and on every
-    platform also watches its parent's pid and exits within a second of its end.
     """
 
     def __init__(
