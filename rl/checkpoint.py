@@ -334,8 +334,8 @@ def _check_buffer(path: str | Path, buffer: Any) -> None:
     """The replay buffer's capacity, fill and write position are consistent counters."""
     if not isinstance(buffer, dict):
         raise CheckpointError(f"checkpoint {path}: the replay buffer is not a dict")
-    capacity = buffer.get("capacity")
-    _check_count(path, "replay capacity", capacity, 1)
+    _check_count(path, "replay capacity", buffer.get("capacity"), 1)
+    capacity = int(buffer["capacity"])  # an integer >= 1, checked above
     _check_count(path, "replay size", buffer.get("size"), 0, capacity)
     _check_count(path, "replay position", buffer.get("position"), 0, capacity - 1)
     top = buffer.get("max_priority", 1.0)
