@@ -48,7 +48,7 @@ def test_train_resume_evaluate_compare(tmp_path):
         weights * np.array(config["baseline_max_abs_error_m"]), np.sqrt(8e-6), rtol=1e-12
     )
     assert config["args"]["ddpg"]["hidden_sizes"] == [16, 16]
-    assert config["command"].startswith("stewart-pin train --case 2")
+    assert config["command"].startswith("stewart-pin train --config fast-v1 --case 2")
     # resuming the same run to 3 episodes appends exactly one episode
     ships = tmp_path / "ship"
     assert (
