@@ -91,20 +91,7 @@ def rollout(
 ) -> Rollout:
     """Run one episode with ``act(obs) -> normalised action`` until it ends."""
     obs, _ = env.reset(seed=seed)
-    rows: dict[str, list[Any]] = {
-        k: []
-        for k in (
-            "t_s",
-            "delta_l_m",
-            "reference_delta_l_m",
-            "error_m",
-            "current_ma",
-            "kp",
-            "ki",
-            "kd",
-            "reward",
-        )
-    }
+    rows: dict[str, list[Any]] = {k: [] for k in _ROLLOUT_FIELDS}
     terms: dict[str, list[float]] = {}
     terminated = truncated = False
     info: dict[str, Any] = {}
@@ -340,6 +327,8 @@ _ROLLOUT_FIELDS = (
     "kd",
     "reward",
 )
+"""The per-agent-step arrays of a :class:`Rollout`: what :func:`rollout` collects and a
+remembered rollout stores."""
 REMEMBERED_ROLLOUTS = 64
 """How many remembered rollouts :func:`remembered_rollout` keeps in the cache directory
 (~1.5 MB each for 20 s; the least recently used go first)."""
